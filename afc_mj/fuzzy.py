@@ -1,0 +1,159 @@
+"""Fuzzy membership functions and normalized fuzzy basis functions.
+
+The fuzzy logic systems of Lemma 2.1 (eq. (2)) use singleton fuzzification, product
+inference and centre-average defuzzification, so a system with rule weights theta is
+``y(x) = theta^T xi(x)`` where ``xi_l(x) = prod_i mu_{F_i^l}(x_i) / sum_l prod_i mu_{F_i^l}(x_i)``
+is the normalized fuzzy basis. With a full grid of rules over several inputs the
+denominator factorizes, so the basis is the Kronecker product of the per-input normalized
+memberships; that is how Sec. VI builds ``y_m``, ``y_c`` (Example 1) and ``y_m``, ``y_ce``
+(Example 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Sequence
+
+import numpy as np
+
+Shape = Literal["sigmoid", "gaussian"]
+
+
+@dataclass(frozen=True)
+class Membership:
+    """One membership function of a scalar input.
+
+    ``shape="sigmoid"``: ``mu(x) = 1 / (1 + exp(-slope * (x - center)))``; a negative slope
+    gives a left shoulder ("negative large"), a positive slope a right shoulder.
+    ``shape="gaussian"``: ``mu(x) = exp(-slope * (x - center)**2)`` with ``slope > 0``.
+    """
+
+    shape: Shape
+    center: float
+    slope: float
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if self.shape not in ("sigmoid", "gaussian"):
+            raise ValueError(f"membership shape must be 'sigmoid' or 'gaussian', got {self.shape!r}")
+        if not (np.isfinite(self.center) and np.isfinite(self.slope)):
+            raise ValueError(f"membership {self.label!r}: center and slope must be finite")
+        if self.slope == 0 or (self.shape == "gaussian" and self.slope < 0):
+            raise ValueError(
+                f"membership {self.label!r}: slope must be nonzero (and positive for a gaussian), "
+                f"got {self.slope}"
+            )
+
+    def __call__(self, x: np.ndarray | float) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self.shape == "sigmoid":
+            return 1.0 / (1.0 + np.exp(-self.slope * (x - self.center)))
+        return np.exp(-self.slope * (x - self.center) ** 2)
+
+
+class FuzzySet:
+    """The fuzzy sets on one scalar input, evaluated together.
+
+    Parameters
+    ----------
+    memberships:
+        The membership functions, in rule order.
+    """
+
+    def __init__(self, memberships: Sequence[Membership]):
+        if len(memberships) == 0:
+            raise ValueError("a fuzzy set needs at least one membership function")
+        self.memberships = tuple(memberships)
+        shapes = np.array([m.shape == "sigmoid" for m in self.memberships])
+        self._is_sigmoid = shapes
+        self._center = np.array([m.center for m in self.memberships])
+        self._slope = np.array([m.slope for m in self.memberships])
+
+    def __len__(self) -> int:
+        return len(self.memberships)
+
+    def membership(self, x: float) -> np.ndarray:
+        """Membership degrees ``mu_i(x)``, shape ``(len(self),)``."""
+        u = x - self._center
+        sig = 1.0 / (1.0 + np.exp(-self._slope * u))
+        gau = np.exp(-self._slope * u * u)
+        return np.where(self._is_sigmoid, sig, gau)
+
+    def basis(self, x: float) -> np.ndarray:
+        """Normalized memberships ``mu_i(x) / sum_j mu_j(x)``, shape ``(len(self),)``; sums to 1."""
+        mu = self.membership(x)
+        return mu / mu.sum()
+
+    @classmethod
+    def uniform(cls, low: float, high: float, count: int, *, sharpness: float = 1.0) -> "FuzzySet":
+        """Default partition of ``[low, high]`` in the style of Example 1 (Remark 6.1).
+
+        ``count`` centres spread evenly over the expected range, sigmoid shoulders at the
+        two ends and gaussians in between, with widths that scale with the centre spacing
+        ``h`` so neighbouring sets overlap as in Fig. 5(a): gaussian slope ``2 / h**2``,
+        shoulder slope ``5 / h`` (Example 1 has ``h = 1``: slopes 2 and 5).
+        """
+        if not (np.isfinite(low) and np.isfinite(high)) or high <= low:
+            raise ValueError(f"fuzzy range must satisfy low < high, got [{low}, {high}]")
+        if count < 2:
+            raise ValueError(f"a uniform fuzzy partition needs at least 2 sets, got {count}")
+        centers = np.linspace(low, high, count)
+        h = centers[1] - centers[0]
+        ms = [Membership("sigmoid", centers[0], -5.0 * sharpness / h, "low")]
+        ms += [
+            Membership("gaussian", c, 2.0 * sharpness / h**2, f"near {c:g}") for c in centers[1:-1]
+        ]
+        ms.append(Membership("sigmoid", centers[-1], 5.0 * sharpness / h, "high"))
+        return cls(ms)
+
+
+def grid_basis(sets: Sequence[FuzzySet], x: Sequence[float]) -> np.ndarray:
+    """Normalized basis of the full rule grid over several inputs (Kronecker order).
+
+    ``xi_{i1..ik}(x) = prod_j mu_{j,ij}(x_j) / sum over all rules``; because the rule grid is
+    complete the denominator factorizes, so this is ``kron(basis_1(x_1), ..., basis_k(x_k))``.
+    Shape ``(prod len(sets),)``.
+    """
+    out = np.ones(1)
+    for s, xi in zip(sets, x, strict=True):
+        out = np.multiply.outer(out, s.basis(xi)).ravel()  # kron of 1-D arrays
+    return out
+
+
+# The paper's fuzzy sets (Sec. VI).
+
+def example1_position_sets() -> FuzzySet:
+    """Five sets on q^1 of Example 1: A_1^1 ... A_1^5, Fig. 5(a)."""
+    return FuzzySet([
+        Membership("sigmoid", -2.0, -5.0, "negative large"),
+        Membership("gaussian", -1.0, 2.0, "near -1"),
+        Membership("gaussian", 0.0, 2.0, "near 0"),
+        Membership("gaussian", 1.0, 2.0, "near 1"),
+        Membership("sigmoid", 2.0, 5.0, "positive large"),
+    ])
+
+
+def example1_velocity_sets() -> FuzzySet:
+    """Three sets on qdot^1 of Example 1: A_2^1 ... A_2^3, Fig. 5(b)."""
+    return FuzzySet([
+        Membership("sigmoid", -1.0, -5.0, "negative"),
+        Membership("gaussian", 0.0, 1.0, "near 0"),
+        Membership("sigmoid", 1.0, 5.0, "positive"),
+    ])
+
+
+def example2_heading_sets() -> FuzzySet:
+    """Three sets on phi of Example 2: A_3^1 ... A_3^3."""
+    return FuzzySet([
+        Membership("sigmoid", -1.0, -5.0, "negative"),
+        Membership("gaussian", 0.0, 1.0, "near zero"),
+        Membership("sigmoid", 1.0, 5.0, "positive"),
+    ])
+
+
+def example2_heading_rate_sets() -> FuzzySet:
+    """Two sets on phidot of Example 2: A_4^1 (negative), A_4^2 (positive)."""
+    return FuzzySet([
+        Membership("sigmoid", -0.5, -1.0, "negative"),
+        Membership("sigmoid", 0.5, 1.0, "positive"),
+    ])

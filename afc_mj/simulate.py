@@ -1,0 +1,145 @@
+"""The closed loop: read the plant, call the controller, apply, step, record.
+
+:func:`run` only coordinates (dm_control's ``Environment`` pattern): the plant owns MuJoCo,
+the controller owns the law, :class:`Recording` owns the arrays.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+
+from . import __version__
+
+ProgressFn = Callable[[float], None]
+
+
+@dataclass
+class Recording:
+    """Time series of one run: ``arrays[name]`` has shape ``(N, ...)``, one row per control step.
+
+    Row ``k`` holds the state at ``t[k] = k dt``, the torque and disturbance applied over
+    ``[t[k], t[k] + dt)`` and the constraint force MuJoCo computed for that interval.
+    ``metadata`` holds the parameters and versions (JSON-serializable).
+    """
+
+    arrays: dict[str, np.ndarray]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (``.npz``): every array plus ``metadata`` as a JSON string.
+
+        Load with numpy alone: ``z = np.load(path); json.loads(str(z["metadata"]))``.
+        """
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, metadata=np.array(json.dumps(self.metadata, indent=1)),
+                            **self.arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Recording":
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files if k != "metadata"}
+            metadata = json.loads(str(z["metadata"]))
+        return cls(arrays, metadata)
+
+
+class SimulationDiverged(RuntimeError):
+    """The closed loop produced non-finite torques or MuJoCo reported unstable accelerations."""
+
+
+def run(plant, controller, *, duration: float, disturbance: Callable[[float], np.ndarray],
+        q0: np.ndarray | None = None, qd0: np.ndarray | None = None,
+        lambda_d: Callable[[float], np.ndarray] | None = None,
+        progress: ProgressFn | None = None, metadata: dict[str, Any] | None = None) -> Recording:
+    """Simulate ``duration`` seconds of the closed loop and return the recording.
+
+    Parameters
+    ----------
+    plant:
+        An :class:`afc_mj.plant.MjPlant` subclass with ``multiplier`` and ``readings(t)``.
+    controller:
+        Object with ``reset()`` and ``control(t, q, qd, lam) -> tau``.
+    duration:
+        Simulated time (s), > 0.
+    disturbance:
+        ``d(t)``, shape ``(n,)``, applied as generalized forces on ``q``.
+    q0, qd0:
+        Initial coordinates/velocities overriding the model's keyframe.
+    lambda_d:
+        Desired multiplier ``lambda_d(t)``, recorded for holonomic plants.
+    progress:
+        Called with the fraction done, about every 2 % of the run.
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+    dt = plant.control_dt
+    steps = int(round(duration / dt))
+    if steps < 1:
+        raise ValueError(f"duration {duration} s is shorter than one control period {dt} s")
+    plant.reset(q=q0, qd=qd0)
+    controller.reset()
+    warn_before = int(plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+    lam = plant.multiplier
+    free = controller.free
+    n_groups = len(controller.groups)
+    buf: dict[str, np.ndarray] = {}
+
+    def put(name: str, k: int, value) -> None:
+        if name not in buf:
+            value = np.asarray(value)
+            buf[name] = np.empty((steps, *value.shape), dtype=value.dtype)
+        buf[name][k] = value
+
+    every = max(1, steps // 50)
+    for k in range(steps):
+        t = k * dt
+        q, qd = plant.q.copy(), plant.qd.copy()
+        tau = controller.control(t, q, qd, lam)
+        if not np.all(np.isfinite(tau)):
+            raise SimulationDiverged(f"controller returned non-finite torque at t = {t:.4f} s")
+        d = disturbance(t)
+        plant.step(tau, d)
+        lam = plant.multiplier
+        put("t", k, t)
+        put("q", k, q)
+        put("qd", k, qd)
+        put("q_ref", k, controller.q_ref)
+        put("qd_ref", k, controller.qd_ref)
+        put("q_free", k, q[free])
+        put("qd_free", k, qd[free])
+        put("tau", k, tau)
+        put("d", k, d)
+        put("lambda", k, lam)
+        if lambda_d is not None:
+            put("lambda_d", k, lambda_d(t))
+            put("lambda_c", k, controller.lambda_c)
+        for name, value in plant.readings(t).items():
+            put(name, k, value)
+        if n_groups:
+            put("theta_norm_sq", k, controller.group_norms_sq())
+            put("projection_active", k, controller.projection_active)
+        if progress is not None and (k % every == 0 or k == steps - 1):
+            progress((k + 1) / steps)
+    if int(plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > warn_before:
+        raise SimulationDiverged("MuJoCo reported unstable accelerations (mjWARN_BADQACC)")
+    meta = {
+        "afc_mj_version": __version__,
+        "mujoco_version": mujoco.__version__,
+        "control_dt": dt,
+        "physics_timestep": plant.timestep,
+        "duration": steps * dt,
+        "steps": steps,
+        "parameter_groups": [g.name for g in controller.groups],
+    }
+    meta.update(metadata or {})
+    return Recording(buf, meta)

@@ -1,0 +1,1 @@
+"""Bundled MJCF plant models (installed as the package ``afc_mj.models``)."""

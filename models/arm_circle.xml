@@ -1,0 +1,80 @@
+<!--
+  Two-link planar arm whose end effector is held on a circle (Chang & Chen, Example 1).
+
+  Dynamics: eq. (60) of the paper. Links are massless rods of length l1 = l2 = 1 m with
+  point masses m1 = 1 kg and m2 = 2 kg at their tips. The arm moves in the world x-y plane,
+  gravity is -9.8 m/s^2 along world y, so q1 is measured from the horizontal and
+  G(q) = [(m1 + m2) l1 g cos q1 + m2 l2 g cos(q1 + q2), m2 l2 g cos(q1 + q2)].
+  Constraint: eq. (61), |end effector - joint 1| = r = sqrt(2) m, encoded as a tendon
+  equality on the spatial tendon from the base site to the end-effector site.
+  Units: SI (m, kg, s, rad, N, N m).
+-->
+<mujoco model="arm_circle">
+  <compiler angle="radian" autolimits="true"/>
+
+  <!-- timestep: 1 ms, the paper's 1 kHz control rate with one physics step per control step.
+       integrator: "discrete" solves the constraint implicitly at the end of the step, so the
+       equality below may be (near) rigid at this timestep without going unstable; the explicit
+       integrators clamp solref[0] to 2 * timestep, which lets a moving target lag by ~2 ms.
+       gravity: 9.8 m/s^2 as in Example 1, in the arm's plane. -->
+  <option timestep="0.001" integrator="discrete" gravity="0 -9.8 0">
+    <!-- refsafe off: keep the authored equality stiffness below (the discrete integrator is
+         stable for any solref). -->
+    <flag refsafe="disable" contact="disable"/>
+  </option>
+
+  <default>
+    <!-- Frictionless, undamped revolute joints: (60) has no joint friction or armature. -->
+    <joint type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>
+    <!-- Unit gear: ctrl is the joint torque tau_i in N m. No saturation (the paper has none). -->
+    <motor gear="1" ctrllimited="false"/>
+  </default>
+
+  <worldbody>
+    <site name="base" pos="0 0 0" size="0.02"/>
+    <body name="link1" pos="0 0 0">
+      <joint name="q1"/>
+      <!-- Point mass m1 at the tip of link 1. The inertia about the centre of mass is set to a
+           negligible 1e-9 kg m^2 (MuJoCo requires it positive), so M(q) equals (60) to 1e-9. -->
+      <inertial pos="1 0 0" mass="1" diaginertia="1e-9 1e-9 1e-9"/>
+      <geom type="capsule" fromto="0 0 0 1 0 0" size="0.03" mass="0" contype="0" conaffinity="0"/>
+      <body name="link2" pos="1 0 0">
+        <joint name="q2"/>
+        <inertial pos="1 0 0" mass="2" diaginertia="1e-9 1e-9 1e-9"/>
+        <geom type="capsule" fromto="0 0 0 1 0 0" size="0.03" mass="0" contype="0" conaffinity="0"/>
+        <site name="end_effector" pos="1 0 0" size="0.02"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <tendon>
+    <!-- Length = |end effector - joint 1| = sqrt(l1^2 + l2^2 + 2 l1 l2 cos q2). -->
+    <spatial name="radius">
+      <site site="base"/>
+      <site site="end_effector"/>
+    </spatial>
+  </tendon>
+
+  <equality>
+    <!-- Tendon equality: length(radius) - length_at_qpos0 = polycoef[0]. At qpos0 (q = 0) the
+         tendon is l1 + l2 = 2 m long, so polycoef[0] = sqrt(2) - 2 puts the end effector on the
+         circle of radius r = sqrt(2) m of (61). The plant moves polycoef[0] at run time for a
+         perturbed surface.
+         solref: timeconst 1 ms (one timestep), damping ratio 1: the violation is removed
+         within about a step (allowed by the discrete integrator), so it stays below 1e-6 m.
+         solimp: impedance 0.9999 at all violations, so 99.99 % of the constraint is enforced
+         and the force equals the rigid-constraint multiplier of (9) to about 1e-4. -->
+    <tendon name="circle" tendon1="radius" polycoef="-0.5857864376269049 0 0 0 0"
+            solref="0.00001 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+  </equality>
+
+  <actuator>
+    <motor name="tau1" joint="q1"/>
+    <motor name="tau2" joint="q2"/>
+  </actuator>
+
+  <keyframe>
+    <!-- Nominal initial state of Example 1: q1 = 0, q2 = q2* = pi/2 (on the circle), at rest. -->
+    <key name="initial" qpos="0 1.5707963267948966"/>
+  </keyframe>
+</mujoco>
