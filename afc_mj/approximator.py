@@ -76,6 +76,9 @@ class PartitionedFuzzyApproximator:
         ``None`` with ``joint`` given to adapt all blocks as one group.
     joint:
         If given, one :class:`BlockSpec` for the whole theta (Corollary 4.1, Example 2).
+    suffix:
+        Appended to the block letters to name the groups: ``"L"`` gives ``ML, CL, GL``
+        (Sec. V, holonomic), ``"R"`` gives ``MR, CR, GR`` (nonholonomic).
     """
 
     def __init__(
@@ -87,6 +90,7 @@ class PartitionedFuzzyApproximator:
         velocity_sets: Sequence[tuple[int, FuzzySet]],
         blocks: dict[str, BlockSpec],
         joint: BlockSpec | None = None,
+        suffix: str = "L",
     ):
         if n_out < 1 or n_free < 1:
             raise ValueError(f"n_out and n_free must be >= 1, got {n_out}, {n_free}")
@@ -120,11 +124,12 @@ class PartitionedFuzzyApproximator:
             start += sizes[b]
         self.n_params = start
         if joint is not None:
-            groups.append(ParameterGroup("theta", slice(0, start), joint.gamma, joint.projection))
+            groups.append(ParameterGroup("Theta", slice(0, start), joint.gamma, joint.projection))
         else:
             for b in self.order:
                 spec = blocks[b]
-                groups.append(ParameterGroup(b, self.block_index[b], spec.gamma, spec.projection))
+                groups.append(ParameterGroup(b + suffix, self.block_index[b], spec.gamma,
+                                             spec.projection))
         self.groups = tuple(groups)
         # Y is sparse with a fixed pattern: precompute where each block's entries go.
         self._pattern = {b: self._block_pattern(b, sizes[b]) for b in self.order}
@@ -205,3 +210,20 @@ class ArmRegressor:
              (l1**2 + l2**2 + 2 * l1 * l2 * c2) * z1 + l1 * g * c1 + l2 * g * c12],
             [0.0, (l2**2 + l1 * l2 * c2) * z1 + l1 * l2 * s2 * v * z2 + l2 * g * c12],
         ])
+
+
+class DiagonalInertiaRegressor:
+    """Regressor of a plant whose reduced dynamics are ``diag(Theta) zdd`` (Example 2).
+
+    For the wheel ``R^T H = diag(m + I_theta, I_phi) zeta1`` (``R^T C_R = 0``, ``G = 0``), so
+    ``Y = diag(zeta1)`` and ``Theta = [m + I_theta, I_phi]``. Shape ``(kappa, kappa)``.
+    """
+
+    def __init__(self, *, n_free: int, gamma: float, projection: Projection):
+        self.n_params = n_free
+        self.groups = (ParameterGroup("inertia", slice(0, n_free), gamma, projection),)
+
+    def regressor(
+        self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray
+    ) -> np.ndarray:
+        return np.diag(zeta1)

@@ -127,6 +127,7 @@ class ArmCirclePlant(MjPlant):
         if rows.size != 1:
             raise RuntimeError(f"expected one constraint row for equality 'circle', found {rows.size}")
         self._row = int(rows[0])
+        self._measured = False
 
     @property
     def length(self) -> float:
@@ -143,9 +144,15 @@ class ArmCirclePlant(MjPlant):
         """The paper's ``lambda`` for ``J = dphi/dq`` (61), shape ``(1,)``: ``f / (2 l)``.
 
         ``efc_force`` and ``ten_length`` are both those of the state at the start of the
-        last MuJoCo step (after :meth:`reset`: of the initial state, at zero torque).
+        last MuJoCo step. Before the first step there is no measurement: NaN.
         """
+        if not self._measured:
+            return np.array([np.nan])
         return np.array([self.force_newton / (2.0 * self.length)])
+
+    def step(self, tau: np.ndarray, d: np.ndarray) -> None:
+        super().step(tau, d)
+        self._measured = True
 
     def violation(self, t: float) -> float:
         """Distance of the end effector from the (possibly moving) circle, ``l - r_t(t)`` (m).

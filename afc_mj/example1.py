@@ -101,18 +101,34 @@ def make_plant(case: Example1Case, control_dt: float = 1e-3) -> ArmCirclePlant:
 
 def simulate(case: Example1Case | str, *, duration: float = 20.0, control_dt: float = 1e-3,
              progress: ProgressFn | None = None) -> Recording:
-    """Run one case from ``q1(0) = qd1(0) = 0`` (on the circle, at rest) and record it."""
+    """Run one case from ``q1(0) = qd1(0) = 0`` and record it.
+
+    The elbow starts on the (possibly moving) surface with the velocity it requires, so that
+    ``(q(0), qd(0))`` lies on the constraint manifold (5) as Theorem 3.1 assumes: on
+    ``2 + 2 cos q2 = 2 + a sin(w t)``, ``q2(0) = pi/2`` and ``qd2(0) = -a w / 2``.
+    """
     if isinstance(case, str):
         case = get_case(case)
     plant = make_plant(case, control_dt)
     controller = make_controller(case, plant.control_dt)
-    rec = run(plant, controller, duration=duration, disturbance=DISTURBANCE,
-              q0=np.array([0.0, PARAMS.q2_star]), qd0=np.zeros(2),
+    q0, qd0 = initial_state(case)
+    rec = run(plant, controller, duration=duration, disturbance=DISTURBANCE, q0=q0, qd0=qd0,
               lambda_d=constant([case.lambda_d]), progress=progress,
               metadata={"example": "example1", "case": asdict(case),
                         "plant": "models/arm_circle.xml", "free_coordinates": ["q1"],
                         "rule_count": getattr(controller.approximator, "rule_count", 0)})
     return rec
+
+
+def initial_state(case: Example1Case, params: ArmParameters = PARAMS):
+    """``(q(0), qd(0))`` on the surface ``phi(q) = dphi(t)`` at ``t = 0`` with ``q1 = qd1 = 0``.
+
+    ``l1^2 + l2^2 + 2 l1 l2 cos q2 = r^2 + a sin(w t)`` gives ``q2(0) = q2*`` and
+    ``-2 l1 l2 sin(q2) qd2 = a w`` at ``t = 0``.
+    """
+    q2 = params.q2_star
+    qd2 = -case.perturbation_amplitude * case.perturbation_omega / (2 * params.l1 * params.l2 * np.sin(q2))
+    return np.array([0.0, q2]), np.array([0.0, qd2])
 
 
 def get_case(name: str) -> Example1Case:

@@ -63,15 +63,21 @@ class ForceFeedback:
         self._last_command: np.ndarray | None = None
 
     def reset(self, m: int) -> None:
-        """Forget history; the first measurement is taken as caused by a zero command."""
+        """Forget history."""
         self._last_command = np.zeros(m)
 
     def command(self, t: float, lam_measured: np.ndarray) -> np.ndarray:
-        """``lambda_c(t)`` given the latest measured multiplier (shape ``(m,)``)."""
+        """``lambda_c(t)`` given the latest measured multiplier (shape ``(m,)``).
+
+        A non-finite measurement means "none yet" (before the first physics step): the
+        command is then the feedforward ``lambda_d``.
+        """
         lam_d = self.lambda_d(t)
         if self._last_command is None:
             self.reset(lam_measured.shape[0])
-        if self.mode == "literal":
+        if not np.all(np.isfinite(lam_measured)):
+            lam_c = np.array(lam_d, dtype=float)
+        elif self.mode == "literal":
             lam_c = lam_d - self.k_lambda * (lam_measured - lam_d)
         else:
             e_hat = lam_measured - self._last_command
