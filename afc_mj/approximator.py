@@ -21,8 +21,9 @@ whole ``theta_2`` at once).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -157,7 +158,6 @@ class PartitionedFuzzyApproximator:
             return y_m, y_m
         y_v = grid_basis(self._vel_sets, qd1[self._vel_idx])
         return y_m, np.multiply.outer(y_m, y_v).ravel()
-        return y_m, y_c
 
     def regressor(
         self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray

@@ -14,8 +14,8 @@ they serve as the test oracle for the MuJoCo plant and to set up the controllers
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import mujoco
 import numpy as np

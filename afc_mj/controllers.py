@@ -20,8 +20,8 @@ signals of Sec. V, ``zeta1 = qdd1_d - p (qd1 - qd1_d)``, ``zeta2 = qd1_d - p xba
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -145,15 +145,22 @@ class HolonomicController(_AdaptiveTracking):
         self.force.reset(self.J.shape[0])
         self.lambda_c = np.zeros(self.J.shape[0])
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, lam: np.ndarray) -> np.ndarray:
-        """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period."""
+    def control(self, t: float, q: np.ndarray, qd: np.ndarray, lam: np.ndarray, *,
+                J: np.ndarray | None = None, L: np.ndarray | None = None) -> np.ndarray:
+        """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period.
+
+        ``J`` (m x n) and ``L`` (n x kappa) of the current state replace the constructor's
+        constant geometry when given (plants with ``geometry = "measured"``).
+        """
+        J = self.J if J is None else J
+        L = self.L if L is None else L
         q1, qd1, xbar2, zeta1, zeta2 = self._errors(t, q, qd)
         self.lambda_c = self.force.command(t, lam)
-        tau = -self.gains.k0 * (self.E @ xbar2) - self.J.T @ self.lambda_c
+        tau = -self.gains.k0 * (self.E @ xbar2) - J.T @ self.lambda_c
         if self.approximator is not None:
             Y = self.approximator.regressor(q1, qd1, zeta1, zeta2)
             tau += Y @ self.theta
-            self._adapt(Y, self.L @ xbar2)
+            self._adapt(Y, L @ xbar2)
         return tau
 
 

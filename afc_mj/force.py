@@ -1,4 +1,5 @@
-"""Discrete-time realization of the force feedback ``lambda_c = lambda_d - k_lambda (lambda - lambda_d)`` of (23).
+"""Discrete-time realization of the force feedback of (23),
+``lambda_c = lambda_d - k_lambda (lambda - lambda_d)``.
 
 On a rigid constraint the multiplier is an *instantaneous* function of the torque. In the
 reduced model (9), premultiplying by ``L^T`` removes ``J^T lambda`` and ``J^T lambda_c``
@@ -27,7 +28,8 @@ This is exact for constant ``e`` and stable for every ``k_lambda >= 0``.
 
 from __future__ import annotations
 
-from typing import Callable, Literal
+from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 

@@ -11,12 +11,19 @@ memberships; that is how Sec. VI builds ``y_m``, ``y_c`` (Example 1) and ``y_m``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
 Shape = Literal["sigmoid", "gaussian"]
+
+
+def _logistic(z: np.ndarray) -> np.ndarray:
+    """``1 / (1 + exp(-z))`` without overflow and with full relative accuracy in both tails."""
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
 @dataclass(frozen=True)
@@ -47,7 +54,7 @@ class Membership:
     def __call__(self, x: np.ndarray | float) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if self.shape == "sigmoid":
-            return 1.0 / (1.0 + np.exp(-self.slope * (x - self.center)))
+            return _logistic(self.slope * (x - self.center))
         return np.exp(-self.slope * (x - self.center) ** 2)
 
 
@@ -75,8 +82,9 @@ class FuzzySet:
     def membership(self, x: float) -> np.ndarray:
         """Membership degrees ``mu_i(x)``, shape ``(len(self),)``."""
         u = x - self._center
-        sig = 1.0 / (1.0 + np.exp(-self._slope * u))
-        gau = np.exp(-self._slope * u * u)
+        # The gaussian exponent is zeroed on the sigmoid entries, where -s u^2 > 0 overflows.
+        sig = _logistic(self._slope * u)
+        gau = np.exp(np.where(self._is_sigmoid, 0.0, -self._slope * u * u))
         return np.where(self._is_sigmoid, sig, gau)
 
     def basis(self, x: float) -> np.ndarray:
@@ -85,25 +93,26 @@ class FuzzySet:
         return mu / mu.sum()
 
     @classmethod
-    def uniform(cls, low: float, high: float, count: int, *, sharpness: float = 1.0) -> "FuzzySet":
-        """Default partition of ``[low, high]`` in the style of Example 1 (Remark 6.1).
+    def uniform(cls, low: float, high: float, count: int, *, gaussian_scale: float = 2.0,
+                shoulder_scale: float = 5.0) -> FuzzySet:
+        """Default partition of ``[low, high]`` in the style of Sec. VI (Remark 6.1).
 
-        ``count`` centres spread evenly over the expected range, sigmoid shoulders at the
-        two ends and gaussians in between, with widths that scale with the centre spacing
-        ``h`` so neighbouring sets overlap as in Fig. 5(a): gaussian slope ``2 / h**2``,
-        shoulder slope ``5 / h`` (Example 1 has ``h = 1``: slopes 2 and 5).
+        ``count`` centres spread evenly over the expected range, sigmoid shoulders at the two
+        ends and gaussians in between, with slopes that scale with the centre spacing ``h``
+        so that neighbouring sets overlap as in Fig. 5: gaussian slope
+        ``gaussian_scale / h**2``, shoulder slope ``shoulder_scale / h``. Example 1's sets are
+        ``uniform(-2, 2, 5)`` on q1 and ``uniform(-1, 1, 3, gaussian_scale=1)`` on qd1.
         """
         if not (np.isfinite(low) and np.isfinite(high)) or high <= low:
             raise ValueError(f"fuzzy range must satisfy low < high, got [{low}, {high}]")
         if count < 2:
             raise ValueError(f"a uniform fuzzy partition needs at least 2 sets, got {count}")
         centers = np.linspace(low, high, count)
-        h = centers[1] - centers[0]
-        ms = [Membership("sigmoid", centers[0], -5.0 * sharpness / h, "low")]
-        ms += [
-            Membership("gaussian", c, 2.0 * sharpness / h**2, f"near {c:g}") for c in centers[1:-1]
-        ]
-        ms.append(Membership("sigmoid", centers[-1], 5.0 * sharpness / h, "high"))
+        h = float(centers[1] - centers[0])
+        ms = [Membership("sigmoid", float(centers[0]), -shoulder_scale / h, "low")]
+        ms += [Membership("gaussian", float(c), gaussian_scale / h**2, f"near {c:g}")
+               for c in centers[1:-1]]
+        ms.append(Membership("sigmoid", float(centers[-1]), shoulder_scale / h, "high"))
         return cls(ms)
 
 

@@ -7,8 +7,8 @@ Example 2); "last" means the final disturbance period, ``t >= T - 2 pi``.
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 

@@ -11,12 +11,15 @@ equality constraint), :class:`afc_mj.wheel.WheelPlant` (rolling contact).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Sequence
 
 import mujoco
 import numpy as np
+
+
+_ONE_DOF = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
 def model_path(name: str) -> Path:
@@ -76,7 +79,7 @@ class MjPlant:
         self.data = mujoco.MjData(model)
         self.joint_ids = _resolve(model, mujoco.mjtObj.mjOBJ_JOINT, joints, "joint")
         for name, j in zip(joints, self.joint_ids, strict=True):
-            if int(model.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            if int(model.jnt_type[j]) not in _ONE_DOF:
                 raise ValueError(f"joint {name!r} must be a hinge or slide joint")
         self.actuator_ids = _resolve(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuators, "actuator")
         self.qadr = model.jnt_qposadr[self.joint_ids]
@@ -127,6 +130,10 @@ class MjPlant:
     def qd(self) -> np.ndarray:
         """Generalized velocities, shape ``(n,)``."""
         return self.data.qvel[self.vadr]
+
+    def geometry(self) -> dict[str, np.ndarray]:
+        """Arrays passed to the controller as keywords each step (none by default)."""
+        return {}
 
     def before_step(self, t_next: float) -> None:
         """Hook for subclasses: update time-varying model data for the step ending at ``t_next``."""

@@ -7,8 +7,9 @@ A :class:`Reference` returns the desired free coordinates and their first two de
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 

@@ -7,9 +7,10 @@ the controller owns the law, :class:`Recording` owns the arrays.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -40,13 +41,15 @@ class Recording:
         Load with numpy alone: ``z = np.load(path); json.loads(str(z["metadata"]))``.
         """
         path = Path(path)
+        if path.suffix != ".npz":  # numpy appends it; return the file actually written
+            path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, metadata=np.array(json.dumps(self.metadata, indent=1)),
                             **self.arrays)
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Recording":
+    def load(cls, path: str | Path) -> Recording:
         with np.load(path) as z:
             arrays = {k: z[k] for k in z.files if k != "metadata"}
             metadata = json.loads(str(z["metadata"]))
@@ -66,7 +69,8 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
     Parameters
     ----------
     plant:
-        An :class:`afc_mj.plant.MjPlant` subclass with ``multiplier`` and ``readings(t)``.
+        An :class:`afc_mj.plant.MjPlant` subclass with ``multiplier``, ``readings(t)`` and
+        ``geometry()`` (extra keyword arrays for the controller, e.g. ``J`` and ``L``).
     controller:
         Object with ``reset()`` and ``control(t, q, qd, lam) -> tau``.
     duration:
@@ -88,7 +92,10 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         raise ValueError(f"duration {duration} s is shorter than one control period {dt} s")
     plant.reset(q=q0, qd=qd0)
     controller.reset()
-    warn_before = int(plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+    warnings = plant.data.warning
+    bad = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADCTRL),
+           int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
+    warn_before = [int(warnings[w].number) for w in bad]
     lam = plant.multiplier
     free = controller.free
     n_groups = len(controller.groups)
@@ -104,11 +111,16 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
     for k in range(steps):
         t = k * dt
         q, qd = plant.q.copy(), plant.qd.copy()
-        tau = controller.control(t, q, qd, lam)
+        tau = controller.control(t, q, qd, lam, **plant.geometry())
         if not np.all(np.isfinite(tau)):
             raise SimulationDiverged(f"controller returned non-finite torque at t = {t:.4f} s")
         d = disturbance(t)
         plant.step(tau, d)
+        if any(int(warnings[w].number) != n0 for w, n0 in zip(bad, warn_before, strict=True)):
+            raise SimulationDiverged(
+                f"MuJoCo rejected the state or controls at t = {t:.4f} s (bad accelerations, "
+                "controls, positions or velocities: it would reset or zero them)"
+            )
         lam = plant.multiplier
         put("t", k, t)
         put("q", k, q)
@@ -130,8 +142,6 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
             put("projection_active", k, controller.projection_active)
         if progress is not None and (k % every == 0 or k == steps - 1):
             progress((k + 1) / steps)
-    if int(plant.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > warn_before:
-        raise SimulationDiverged("MuJoCo reported unstable accelerations (mjWARN_BADQACC)")
     meta = {
         "afc_mj_version": __version__,
         "mujoco_version": mujoco.__version__,

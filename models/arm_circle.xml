@@ -60,10 +60,14 @@
          tendon is l1 + l2 = 2 m long, so polycoef[0] = sqrt(2) - 2 puts the end effector on the
          circle of radius r = sqrt(2) m of (61). The plant moves polycoef[0] at run time for a
          perturbed surface.
-         solref: timeconst 1 ms (one timestep), damping ratio 1: the violation is removed
-         within about a step (allowed by the discrete integrator), so it stays below 1e-6 m.
-         solimp: impedance 0.9999 at all violations, so 99.99 % of the constraint is enforced
-         and the force equals the rigid-constraint multiplier of (9) to about 1e-4. -->
+         solref: timeconst 1e-5 s (a hundredth of the timestep, allowed by the discrete
+         integrator with refsafe off), damping ratio 1. MuJoCo's reference acceleration knows
+         nothing of a moving target, so on the perturbed surface the end effector lags it by
+         about 2 * timeconst * (target speed, 0.21 m/s) = 4e-6 m, under the 1e-4 m budget;
+         1 ms would lag by 4e-4 m. On the fixed circle the violation stays at rounding level.
+         solimp: impedance 0.9999 at all violations (a nearly hard constraint). Under the
+         discrete integrator the measured force equals the rigid-constraint multiplier of
+         (9) to about 1e-9 (tests/test_arm_physics.py). -->
     <tendon name="circle" tendon1="radius" polycoef="-0.5857864376269049 0 0 0 0"
             solref="0.00001 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>

@@ -31,8 +31,8 @@
 
   <!-- timestep: 1 ms, the paper's 1 kHz control rate: one physics step per control step. The
        lateral slip measured from the state is ~(timestep + timeconst/2) * thetad * phid (see
-       the contact solref below), i.e. RMS ~3e-4 m/s at 1 ms; smaller timesteps only shrink an
-       already small error.
+       the contact solref below), i.e. RMS 4e-4 to 5e-4 m/s in Cases 6-7 at 1 ms, against the
+       2e-3 m/s budget; smaller timesteps only shrink an already small error.
        integrator: "discrete" solves the contact rows implicitly at the end of the step, so the
        contact time constant may be far below the timestep (explicit integrators clamp it to
        2 * timestep) and the friction impulse is exactly the one that produced the step.
@@ -77,10 +77,10 @@
          condim 3: normal + two tangential friction directions only, so the contact exerts no
          torsional torque about the vertical (I_phi phidd = tau2 + d4 holds) and no rolling
          resistance about the axle.
-         friction mu = 2: the largest |lambda| / N in the test runs is 0.87, in the first
-         milliseconds when the PD law meets the initial tracking error (17 N of traction at
-         N = 19.62 N), so mu = 2 keeps |lambda| <= 0.43 mu N: the wheel never slides (the paper
-         assumes pure rolling). Only the first of the 3 values is used with condim 3.
+         friction mu = 2: the largest |lambda| / N in the paper's runs is 0.76 (Case 7, in the
+         first 0.1 s, when the law meets the initial heading error phi_d(0) - phi(0) = 1 rad),
+         so mu = 2 keeps |lambda| <= 0.38 mu N: the wheel never slides (the paper assumes pure
+         rolling). Only the first of the 3 values is used with condim 3.
          solref: timeconst 0.1 ms (a tenth of the timestep, allowed by the discrete integrator
          with refsafe off), damping ratio 1. The friction rows restore the slip velocity at
          rate ~2 / timeconst, while MuJoCo's rows ignore the rotation of the rolling direction

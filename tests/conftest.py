@@ -22,6 +22,12 @@ PAPER_DURATION = 2 * np.pi + 1.0
 
 
 @pytest.fixture(scope="session")
+def paper_duration() -> float:
+    """Simulated seconds of the shared Example 1 runs (see ``PAPER_DURATION``)."""
+    return PAPER_DURATION
+
+
+@pytest.fixture(scope="session")
 def example1_run():
     """``example1_run(case, duration=PAPER_DURATION)``: a cached :func:`afc_mj.example1.simulate`.
 

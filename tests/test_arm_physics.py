@@ -44,7 +44,7 @@ class TestDynamicsMatchEq60:
     def test_mass_matrix(self, plant, rng):
         model, data = plant.model, plant.data
         M = np.zeros((model.nv, model.nv))
-        for q, qd in zip(*_random_states(rng, 100)):
+        for q, qd in zip(*_random_states(rng, 100), strict=True):
             data.qpos[plant.qadr] = q
             data.qvel[plant.vadr] = qd
             mujoco.mj_forward(model, data)
@@ -54,7 +54,7 @@ class TestDynamicsMatchEq60:
 
     def test_bias_is_coriolis_plus_gravity(self, plant, rng):
         model, data = plant.model, plant.data
-        for q, qd in zip(*_random_states(rng, 100)):
+        for q, qd in zip(*_random_states(rng, 100), strict=True):
             data.qpos[plant.qadr] = q
             data.qvel[plant.vadr] = qd
             mujoco.mj_forward(model, data)
@@ -65,8 +65,8 @@ class TestDynamicsMatchEq60:
                                        err_msg=f"q = {q}, qd = {qd}")
 
     def test_gravity_acts_in_the_arm_plane(self, plant):
-        # At rest with q1 = 0 (link 1 horizontal) gravity torques are maximal: G = [(m1+m2) g
-        # + m2 g cos q2, m2 g cos q2]; at q1 = pi/2, q2 = 0 (arm vertical) they vanish.
+        # At rest the bias is gravity alone: q1 = 0 (link 1 horizontal, |G1| maximal),
+        # q1 = pi/2 with q2 = 0 (arm vertical, G = 0) and a generic pose.
         data = plant.data
         for q in ([0.0, 0.0], [np.pi / 2, 0.0], [0.3, -1.1]):
             data.qpos[plant.qadr] = q
@@ -91,20 +91,22 @@ def _on_circle_samples(count: int, seed: int):
 MULTIPLIER_TOL = 1e-6
 
 
+@pytest.fixture(scope="module")
+def samples():
+    """One MuJoCo step from random on-circle states (q2 = q2*, qd2 = 0) with random tau, d."""
+    plant = ArmCirclePlant()
+    rows = []
+    for q1, qd1, tau, d in _on_circle_samples(60, seed=7):
+        plant.reset(q=np.array([q1, Q2_STAR]), qd=np.array([qd1, 0.0]))
+        plant.step(tau, d)
+        rows.append(dict(q1=q1, qd1=qd1, tau=tau, d=d, lam=plant.multiplier.copy(),
+                         newton=plant.force_newton, length=plant.length,
+                         qfrc_constraint=plant.data.qfrc_constraint[plant.vadr].copy()))
+    return rows
+
+
 class TestMeasuredMultiplier:
     """``plant.multiplier`` is the paper's lambda of (9), with ``J = dphi/dq`` of (61)."""
-
-    @pytest.fixture(scope="class")
-    def samples(self):
-        plant = ArmCirclePlant()
-        rows = []
-        for q1, qd1, tau, d in _on_circle_samples(60, seed=7):
-            plant.reset(q=np.array([q1, Q2_STAR]), qd=np.array([qd1, 0.0]))
-            plant.step(tau, d)
-            rows.append(dict(q1=q1, qd1=qd1, tau=tau, d=d, lam=plant.multiplier.copy(),
-                             newton=plant.force_newton, length=plant.length,
-                             qfrc_constraint=plant.data.qfrc_constraint[plant.vadr].copy()))
-        return rows
 
     def test_equals_reduced_model_multiplier(self, samples):
         for s in samples:
@@ -117,9 +119,12 @@ class TestMeasuredMultiplier:
         lam = np.array([s["lam"][0] for s in samples])
         assert np.ptp(lam) > 10.0
 
-    def test_reset_state_is_at_zero_torque(self, plant):
-        # After reset() the reading is of the initial state at zero torque and disturbance.
+    def test_no_measurement_before_the_first_step(self, plant):
+        # Documented: before the first physics step after reset() there is no measurement.
         plant.reset(q=np.array([0.4, Q2_STAR]), qd=np.array([-1.2, 0.0]))
+        assert plant.multiplier.shape == (1,)
+        assert np.isnan(plant.multiplier).all()
+        plant.step(np.zeros(2), np.zeros(2))
         expected = PARAMS.reduced_multiplier(0.4, -1.2, np.zeros(2), np.zeros(2))
         np.testing.assert_allclose(plant.multiplier, [expected], rtol=MULTIPLIER_TOL,
                                    atol=MULTIPLIER_TOL)
@@ -167,7 +172,8 @@ class TestConstraintHolds:
             t = plant.time - plant.control_dt  # time of the state ten_length refers to
             lengths.append(plant.length)
             errors.append(plant.length - np.sqrt(2.0 + dphi(t)))
-            np.testing.assert_allclose(plant.violation(t), errors[-1], rtol=0, atol=1e-15)
+            # Same quantity; r^2 = sqrt(2)**2 rounds to 2 + 4e-16, hence 1e-12 m.
+            np.testing.assert_allclose(plant.violation(t), errors[-1], rtol=0, atol=1e-12)
         # The end effector follows sqrt(2 + 0.2 sin 3t) to 1e-4 m (the moving-surface
         # requirement; measured ~4e-6 m, the discrete integrator's lag of a 1e-5 s timeconst).
         assert np.max(np.abs(errors)) < 1e-4
