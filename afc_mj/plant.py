@@ -18,7 +18,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-
 _ONE_DOF = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
