@@ -2,7 +2,8 @@
 
 Closed forms of the paper (eqs. (60), (61)) live here as :class:`ArmParameters` methods;
 they serve as the test oracle for the MuJoCo plant and to set up the controllers.
-:class:`ArmCirclePlant` reads the constraint from MuJoCo:
+:class:`ArmCirclePlant` reads the constraint from MuJoCo (through the generic
+:class:`afc_mj.constrained.HolonomicPlant` and ``models/arm_circle.toml``):
 
 * the tendon equality ``circle`` keeps ``l(q) = |end effector - joint 1|`` at its target
   ``r_t(t) = sqrt(r^2 + dphi(t))``; MuJoCo's row has residual ``l - r_t`` (m), Jacobian
@@ -15,12 +16,13 @@ they serve as the test oracle for the MuJoCo plant and to set up the controllers
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-import mujoco
 import numpy as np
 
-from .plant import MjPlant, load_model, model_path
+from .constrained import HolonomicPlant
+from .description import PlantDescription, load_description
+from .plant import model_path
 
 
 @dataclass(frozen=True)
@@ -80,100 +82,52 @@ class ArmParameters:
         return float((M[1, 0] * qdd1 + c12 * qd1**2 + G[1] - tau[1] - d[1]) / J2)
 
 
-class ArmCirclePlant(MjPlant):
-    """The MuJoCo arm of Example 1 with its circular equality constraint.
+class ArmCirclePlant(HolonomicPlant):
+    """The MuJoCo arm of Example 1: ``models/arm_circle.xml`` + ``models/arm_circle.toml``.
+
+    A :class:`afc_mj.constrained.HolonomicPlant` (lambda in the paper's units, ``J`` and
+    ``L`` from MuJoCo) that also names the arm's parts: the tendon ``radius`` and the
+    equality ``circle``.
 
     Parameters
     ----------
-    params:
-        Nominal parameters (used only for ``r``: the circle the model is built for).
     surface_perturbation:
-        ``dphi(t)`` of (37) in m^2 (``None``: fixed surface). The equality's target length is
-        moved to ``sqrt(r^2 + dphi)`` before every MuJoCo step, evaluated at the end of that
-        step (the discrete integrator enforces the constraint on the end-of-step state).
+        ``dphi(t)`` of (37) in m^2 (``None``: the description's, a fixed circle by default).
+        The target length moves to ``sqrt(r^2 + dphi)`` before every MuJoCo step, evaluated at
+        the end of that step (the discrete integrator enforces the end-of-step state).
+    control_dt:
+        Control period (s), default the description's 1 ms.
+    description:
+        Another description of the same model (default: the bundled one).
     """
 
-    joints = ("q1", "q2")
-    actuators = ("tau1", "tau2")
-
-    def __init__(self, model: mujoco.MjModel | None = None, *, params: ArmParameters = ArmParameters(),
-                 surface_perturbation: Callable[[float], float] | None = None,
-                 control_dt: float | None = None):
-        model = load_model(model_path("arm_circle.xml")) if model is None else model
-        super().__init__(model, joints=self.joints, actuators=self.actuators, control_dt=control_dt)
-        self.params = params
-        self.eq_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "circle")
-        self.tendon_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "radius")
-        if self.eq_id < 0 or self.tendon_id < 0:
-            raise KeyError("arm model needs equality 'circle' on tendon 'radius'")
-        self.length0 = float(model.tendon_length0[self.tendon_id])
-        self.surface_perturbation = surface_perturbation
-        self._row = -1
-
-    def target_length(self, t: float) -> float:
-        """Target end-effector distance ``sqrt(r^2 + dphi(t))`` (m)."""
-        dphi = 0.0 if self.surface_perturbation is None else self.surface_perturbation(t)
-        return float(np.sqrt(self.params.r**2 + dphi))
-
-    def before_step(self, t_next: float) -> None:
-        if self.surface_perturbation is not None:
-            self.model.eq_data[self.eq_id, 0] = self.target_length(t_next) - self.length0
-
-    def reset(self, **kwargs) -> None:
-        self.model.eq_data[self.eq_id, 0] = self.target_length(0.0) - self.length0
-        super().reset(**kwargs)
-        rows = np.flatnonzero((self.data.efc_type == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY))
-                              & (self.data.efc_id == self.eq_id))
-        if rows.size != 1:
-            raise RuntimeError(f"expected one constraint row for equality 'circle', found {rows.size}")
-        self._row = int(rows[0])
-        self._measured = False
+    def __init__(self, *, surface_perturbation: Callable[[float], float] | None = None,
+                 control_dt: float | None = None, description: PlantDescription | None = None):
+        desc = description or load_description(model_path("arm_circle.toml"))
+        if control_dt is not None:
+            desc = replace(desc, control_dt=control_dt)
+        super().__init__(desc, surface_perturbation=surface_perturbation)
+        self.eq_id = self.eq_ids[0]
+        self.tendon_id = int(self.model.eq_obj1id[self.eq_id])
 
     @property
     def length(self) -> float:
-        """Current end-effector distance ``l(q)`` (m)."""
+        """End-effector distance ``l(q)`` (m) at the state of the last constraint evaluation."""
         return float(self.data.ten_length[self.tendon_id])
+
+    def target_length(self, t: float) -> float:
+        """Target end-effector distance ``sqrt(r^2 + dphi(t))`` (m)."""
+        return self.target(t)
 
     @property
     def force_newton(self) -> float:
-        """Constraint force along the tendon over the last step, ``efc_force`` (N)."""
-        return float(self.data.efc_force[self._row])
-
-    @property
-    def multiplier(self) -> np.ndarray:
-        """The paper's ``lambda`` for ``J = dphi/dq`` (61), shape ``(1,)``: ``f / (2 l)``.
-
-        ``efc_force`` and ``ten_length`` are both those of the state at the start of the
-        last MuJoCo step. Before the first step there is no measurement: NaN.
-        """
-        if not self._measured:
-            return np.array([np.nan])
-        return np.array([self.force_newton / (2.0 * self.length)])
-
-    def step(self, tau: np.ndarray, d: np.ndarray) -> None:
-        super().step(tau, d)
-        self._measured = True
+        """Constraint force along the tendon over the last period, ``efc_force`` (N)."""
+        return float(self.readings(self.time)["lambda_newton"][0])
 
     def violation(self, t: float) -> float:
-        """Distance of the end effector from the (possibly moving) circle, ``l - r_t(t)`` (m).
-
-        Uses ``ten_length``, i.e. the state at the start of the last step, taken at time ``t``.
-        """
-        return self.length - self.target_length(t)
+        """``l - r_t(t)`` (m) for the state at the start of the last step, taken at time ``t``."""
+        return self.length - self.target(t)
 
     def phi(self, t: float) -> float:
         """The paper's residual ``phi(q) = l^2 - r^2 - dphi(t)`` (m^2), same state as :meth:`violation`."""
-        return self.length**2 - self.target_length(t) ** 2
-
-    def jqd(self) -> float:
-        """``J(q) qd = 2 l dl/dt`` (m^2/s) at the state of the last constraint evaluation."""
-        return 2.0 * self.length * float(self.data.ten_velocity[self.tendon_id])
-
-    def readings(self, t: float) -> dict[str, np.ndarray]:
-        """Constraint readings of the last period (state at ``t``): force in N, residuals."""
-        return {
-            "lambda_newton": np.array([self.force_newton]),
-            "violation": np.array([self.violation(t)]),
-            "phi": np.array([self.phi(t)]),
-            "jqd": np.array([self.jqd()]),
-        }
+        return self.length**2 - self.target(t) ** 2

@@ -1,4 +1,9 @@
-"""Command line: ``afc-mj list`` and ``afc-mj run NAME [--out DIR] [--duration S] [--no-plots]``."""
+"""Command line of afc_mj.
+
+    afc-mj list
+    afc-mj run NAME [--out DIR] [--duration S] [--no-plots] [--jobs N]
+    afc-mj run --plant PLANT [--controller NAME] [--out DIR] [--duration S] [--no-plots]
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,8 @@ import math
 import sys
 from pathlib import Path
 
-from . import __version__, reproduce
+from . import __version__, experiment, factory, reproduce
+from .simulate import SimulationDiverged
 
 
 def _positive_seconds(text: str) -> float:
@@ -36,10 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the experiments and their cases")
     run = sub.add_parser("run", help="run an experiment headless into a folder")
-    run.add_argument("name", help="experiment name (see `afc-mj list`), or 'paper' for all")
+    run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
+    run.add_argument("--plant", help="a plant description (.toml path or bundled plant name)")
+    run.add_argument("--controller", default="fuzzy",
+                     help=f"with --plant: {', '.join(factory.LAWS)} or 'all' (default: fuzzy)")
     run.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
-    run.add_argument("--duration", type=_positive_seconds, default=20.0,
-                     help="simulated seconds per run (default: 20, as in the paper)")
+    run.add_argument("--duration", type=_positive_seconds, default=None,
+                     help="simulated seconds per run (default: 20 as in the paper; with "
+                          "--plant, the description's)")
     run.add_argument("--no-plots", action="store_true", help="skip the figures")
     run.add_argument("--jobs", type=_positive_int, default=None,
                      help="runs in parallel (default: number of CPUs)")
@@ -47,22 +57,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.command == "list":
+        print("experiments (afc-mj run NAME):")
         for exp in reproduce.EXPERIMENTS.values():
-            print(f"{exp.name:10s} {exp.description}")
-            for case in exp.cases:
-                print(f"  {case}")
-        print(f"{'paper':10s} every experiment above, one combined metrics table")
+            print(f"  {exp.name:10s} {exp.description}")
+            print(f"  {'':10s} cases: {', '.join(exp.cases)}")
+        print(f"  {'paper':10s} every experiment above, one combined metrics table")
+        print("plants (afc-mj run --plant NAME_OR_TOML):")
+        for name, path in experiment.bundled_plants().items():
+            print(f"  {name:16s} {path.parent.name}/{path.name}")
+        print(f"controllers (--controller): {', '.join(factory.LAWS)}, all "
+              "(regressor only on plants that supply one)")
         return 0
+    if (args.name is None) == (args.plant is None):
+        parser.error("give either an experiment NAME or --plant PLANT")
     try:
-        if args.name == "paper":
-            reproduce.run_paper(args.out, duration=args.duration, plots=not args.no_plots,
-                                jobs=args.jobs)
+        if args.plant is not None:
+            desc = experiment.resolve(args.plant)
+            laws = experiment.available_laws(desc) if args.controller == "all" else [args.controller]
+            experiment.run_plant(desc.source, laws, args.out, duration=args.duration,
+                                 plots=not args.no_plots, report=reproduce._stderr)
+        elif args.name == "paper":
+            reproduce.run_paper(args.out, duration=args.duration or 20.0,
+                                plots=not args.no_plots, jobs=args.jobs)
         else:
-            reproduce.run_experiment(args.name, args.out, duration=args.duration,
+            reproduce.run_experiment(args.name, args.out, duration=args.duration or 20.0,
                                      plots=not args.no_plots, jobs=args.jobs)
-    except (KeyError, ValueError, FileNotFoundError) as err:
+    except (KeyError, ValueError, FileNotFoundError, SimulationDiverged) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
         print(f"afc-mj: error: {msg}", file=sys.stderr)
         return 2

@@ -1,24 +1,22 @@
 """Example 1 of Sec. VI: the two-link arm on a circle, Cases 1-5 and the perturbed surface.
 
-This module only wires pieces: parameters (:class:`Example1Case`), the plant
-(:class:`afc_mj.arm.ArmCirclePlant`), the controllers of :mod:`afc_mj.controllers` with the
-approximators of :mod:`afc_mj.approximator`, and :func:`afc_mj.simulate.run`.
+This module only wires pieces: parameters (:class:`Example1Case`) applied to the bundled
+plant description ``models/arm_circle.toml``, the plant (:class:`afc_mj.arm.ArmCirclePlant`),
+the controllers of :mod:`afc_mj.factory`, and :func:`afc_mj.simulate.run`.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from functools import cache
 from typing import Literal
 
 import numpy as np
 
-from .approximator import ArmRegressor, BlockSpec, PartitionedFuzzyApproximator
+from . import factory
 from .arm import ArmCirclePlant, ArmParameters
-from .controllers import Gains, HolonomicController
-from .force import ForceFeedback
-from .fuzzy import example1_position_sets, example1_velocity_sets
-from .projection import SmoothProjection
-from .signals import SinusoidReference, SquareWaveDisturbance, constant
+from .description import PlantDescription, load_description
+from .plant import model_path
 from .simulate import ProgressFn, Recording, run
 
 Law = Literal["fuzzy", "pd", "regressor"]
@@ -60,43 +58,46 @@ CASES: dict[str, Example1Case] = {
     )
 }
 
-REFERENCE = SinusoidReference(amplitude=(1.0,), omega=(1.0,), phase=(0.0,), offset=(0.0,))
-DISTURBANCE = SquareWaveDisturbance(high=(0.5, 0.25), low=(0.0, -0.25))
 PARAMS = ArmParameters()
 
 
-def make_approximator(case: Example1Case, params: ArmParameters = PARAMS):
+@cache
+def base_description() -> PlantDescription:
+    """The bundled ``models/arm_circle.toml``."""
+    return load_description(model_path("arm_circle.toml"))
+
+
+def disturbance():
+    """The square-wave disturbance of the example (from the description)."""
+    return factory.disturbance(base_description())
+
+
+def description(case: Example1Case, control_dt: float = 1e-3) -> PlantDescription:
+    """The arm's description with the case's gains, force target and surface perturbation."""
+    base = base_description()
+    bounds = {"ML": case.bound_ml, "CL": case.bound_cl, "GL": case.bound_gl,
+              "masses": case.bound_regressor}
+    holonomic = replace(base.holonomic, lambda_d=(case.lambda_d,),
+                        perturbation=(case.perturbation_amplitude, case.perturbation_omega))
+    return replace(base.with_gains(p=case.p, k0=case.k0, k_lambda=case.k_lambda,
+                                   gamma=case.gamma, delta=case.delta, bounds=bounds),
+                   holonomic=holonomic, control_dt=control_dt)
+
+
+def make_approximator(case: Example1Case):
     """``Y1`` for the case's law: partitioned fuzzy (Sec. VI), Case-5 regressor, or None."""
-    if case.law == "pd":
-        return None
-    if case.law == "regressor":
-        return ArmRegressor(l1=params.l1, l2=params.l2, q2_star=params.q2_star, g=params.g,
-                            gamma=case.gamma,
-                            projection=SmoothProjection(case.bound_regressor, case.delta))
-    proj = {"M": case.bound_ml, "C": case.bound_cl, "G": case.bound_gl}
-    return PartitionedFuzzyApproximator(
-        n_out=2, n_free=1,
-        position_sets=[(0, example1_position_sets())],
-        velocity_sets=[(0, example1_velocity_sets())],
-        blocks={b: BlockSpec(case.gamma, SmoothProjection(m, case.delta)) for b, m in proj.items()},
-    )
-
-
-def make_controller(case: Example1Case, dt: float, params: ArmParameters = PARAMS):
-    """The law (23) of the case, on the nominal circle: ``L = [1, 0]^T``, ``J = J(q2*)``."""
-    q_nominal = np.array([0.0, params.q2_star])
-    J = params.jacobian(q_nominal)
-    L = np.array([[1.0], [-J[0, 0] / J[0, 1]]])  # [I; -J2^-1 J1] = [1, 0]^T
-    force = ForceFeedback(case.k_lambda, constant([case.lambda_d]), mode=case.force_mode)
-    return HolonomicController(free=[0], gains=Gains(case.p, case.k0), force=force,
-                               reference=REFERENCE, L=L, J=J,
-                               approximator=make_approximator(case, params), dt=dt)
+    return factory.make_approximator(description(case), case.law)
 
 
 def make_plant(case: Example1Case, control_dt: float = 1e-3) -> ArmCirclePlant:
-    a, w = case.perturbation_amplitude, case.perturbation_omega
-    perturbation = (lambda t: a * np.sin(w * t)) if a != 0.0 else None
-    return ArmCirclePlant(surface_perturbation=perturbation, control_dt=control_dt)
+    return ArmCirclePlant(description=description(case, control_dt))
+
+
+def make_controller(case: Example1Case, dt: float, plant: ArmCirclePlant | None = None):
+    """Law (23) of the case on the nominal circle: ``L = [1, 0]^T``, ``J = J(q2*) = [0, -2]``."""
+    plant = make_plant(case, dt) if plant is None else plant
+    return factory.make_controller(description(case, dt), plant, case.law,
+                                   force_mode=case.force_mode)
 
 
 def simulate(case: Example1Case | str, *, duration: float = 20.0, control_dt: float = 1e-3,
@@ -109,11 +110,12 @@ def simulate(case: Example1Case | str, *, duration: float = 20.0, control_dt: fl
     """
     if isinstance(case, str):
         case = get_case(case)
-    plant = make_plant(case, control_dt)
-    controller = make_controller(case, plant.control_dt)
+    desc = description(case, control_dt)
+    plant = ArmCirclePlant(description=desc)
+    controller = factory.make_controller(desc, plant, case.law, force_mode=case.force_mode)
     q0, qd0 = initial_state(case)
-    rec = run(plant, controller, duration=duration, disturbance=DISTURBANCE, q0=q0, qd0=qd0,
-              lambda_d=constant([case.lambda_d]), progress=progress,
+    rec = run(plant, controller, duration=duration, disturbance=factory.disturbance(desc),
+              q0=q0, qd0=qd0, lambda_d=factory.lambda_d(desc), progress=progress,
               metadata={"example": "example1", "case": asdict(case),
                         "plant": "models/arm_circle.xml", "free_coordinates": ["q1"],
                         "rule_count": getattr(controller.approximator, "rule_count", 0)})

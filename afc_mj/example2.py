@@ -1,23 +1,23 @@
 """Example 2 of Sec. VI: the vertical wheel, Cases 6 and 7 with the fuzzy law and baselines.
 
-Only wiring: parameters (:class:`Example2Case`), :class:`afc_mj.wheel.WheelPlant`, the
-nonholonomic law of Corollary 4.1 (:class:`afc_mj.controllers.NonholonomicController`) with
-the partitioned approximator ``Y2 = [Y_MR Y_CR]`` of Example 2, the PD-only law, or the
-regressor law with ``Theta = [m + I_theta, I_phi]``.
+Only wiring: parameters (:class:`Example2Case`) applied to the bundled description
+``models/wheel.toml``, :class:`afc_mj.wheel.WheelPlant`, and the controllers of
+:mod:`afc_mj.factory`: the law of Corollary 4.1 with the partitioned approximator
+``Y2 = [Y_MR Y_CR]`` of Example 2, the PD-only law, or the regressor law with
+``Theta = [m + I_theta, I_phi]``.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import cache
 from typing import Literal
 
 import numpy as np
 
-from .approximator import BlockSpec, DiagonalInertiaRegressor, PartitionedFuzzyApproximator
-from .controllers import Gains, NonholonomicController
-from .fuzzy import example2_heading_rate_sets, example2_heading_sets
-from .projection import HardProjection
-from .signals import SinusoidReference, SquareWaveDisturbance
+from . import factory
+from .description import PlantDescription, load_description
+from .plant import model_path
 from .simulate import ProgressFn, Recording, run
 from .wheel import WheelPlant
 
@@ -46,33 +46,36 @@ def _cases():
 
 CASES: dict[str, Example2Case] = {c.name: c for c in _cases()}
 
-REFERENCE = SinusoidReference(amplitude=(1.0, 1.0), omega=(1.0, 1.0), phase=(0.0, np.pi / 2),
-                              offset=(0.0, 0.0))
-# d1, d2 as in Example 1, d3 = -d2, d4 = -d1, on x, y, theta, phi.
-DISTURBANCE = SquareWaveDisturbance(high=(0.5, 0.25, -0.25, -0.5), low=(0.0, -0.25, 0.25, 0.0))
 FREE = (2, 3)  # z = [theta, phi] in q = [x, y, theta, phi]
+
+
+@cache
+def base_description() -> PlantDescription:
+    """The bundled ``models/wheel.toml``."""
+    return load_description(model_path("wheel.toml"))
+
+
+def disturbance():
+    """The square-wave disturbance of the example (from the description)."""
+    return factory.disturbance(base_description())
+
+
+def description(case: Example2Case, control_dt: float = 1e-3) -> PlantDescription:
+    """The wheel's description with the case's gains."""
+    bounds = {"Theta": case.bound, "inertia": case.bound}
+    return replace(base_description().with_gains(p=case.p, k0=case.k0, gamma=case.gamma,
+                                                  bounds=bounds), control_dt=control_dt)
 
 
 def make_approximator(case: Example2Case):
     """``Y2`` of the case's law: the fuzzy ``[Y_MR Y_CR]`` (36 weights), the regressor, or None."""
-    projection = HardProjection(case.bound)
-    if case.law == "pd":
-        return None
-    if case.law == "regressor":
-        return DiagonalInertiaRegressor(n_free=2, gamma=case.gamma, projection=projection)
-    spec = BlockSpec(case.gamma, projection)
-    return PartitionedFuzzyApproximator(
-        n_out=2, n_free=2,
-        position_sets=[(1, example2_heading_sets())],
-        velocity_sets=[(1, example2_heading_rate_sets())],
-        blocks={"M": spec, "C": spec}, joint=spec, suffix="R",
-    )
+    return factory.make_approximator(description(case), case.law)
 
 
-def make_controller(case: Example2Case, dt: float) -> NonholonomicController:
+def make_controller(case: Example2Case, dt: float, plant: WheelPlant | None = None):
     """Law (48) with ``R^T B = I`` (Example 2)."""
-    return NonholonomicController(free=FREE, gains=Gains(case.p, case.k0), reference=REFERENCE,
-                                  approximator=make_approximator(case), dt=dt)
+    plant = WheelPlant(description=description(case, dt)) if plant is None else plant
+    return factory.make_controller(description(case, dt), plant, case.law)
 
 
 def simulate(case: Example2Case | str, *, duration: float = 20.0, control_dt: float = 1e-3,
@@ -80,9 +83,10 @@ def simulate(case: Example2Case | str, *, duration: float = 20.0, control_dt: fl
     """Run one case from rest at ``q = 0`` and record it."""
     if isinstance(case, str):
         case = get_case(case)
-    plant = WheelPlant(control_dt=control_dt)
-    controller = make_controller(case, plant.control_dt)
-    return run(plant, controller, duration=duration, disturbance=DISTURBANCE,
+    desc = description(case, control_dt)
+    plant = WheelPlant(description=desc)
+    controller = factory.make_controller(desc, plant, case.law)
+    return run(plant, controller, duration=duration, disturbance=factory.disturbance(desc),
                q0=np.zeros(4), qd0=np.zeros(4), progress=progress,
                metadata={"example": "example2", "case": asdict(case), "plant": "models/wheel.xml",
                          "free_coordinates": ["theta", "phi"],

@@ -49,11 +49,12 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
     if "violation" in rec.arrays:
         row["max_violation"] = _max_abs(rec["violation"])
     if "slip" in rec.arrays:
-        slip = rec["slip"]
-        row["rms_slip"] = _rms(np.linalg.norm(slip, axis=1))
-        row["max_slip"] = _max_abs(np.linalg.norm(slip, axis=1))
+        # Per contact: slip speed |v_t| and |lambda| from the (x, y) pair of each contact.
+        slip = np.linalg.norm(rec["slip"].reshape(len(t), -1, 2), axis=2)
+        row["rms_slip"] = _rms(slip)
+        row["max_slip"] = _max_abs(slip)
         row["max_friction_ratio"] = _max_abs(rec["friction_ratio"])
-        row["peak_lambda"] = _max_abs(np.linalg.norm(rec["lambda"], axis=1))
+        row["peak_lambda"] = _max_abs(np.linalg.norm(rec["lambda"].reshape(len(t), -1, 2), axis=2))
     if "projection_active" in rec.arrays:
         active = rec["projection_active"]
         for j, g in enumerate(meta["parameter_groups"]):

@@ -10,12 +10,13 @@ of the paper are :class:`WheelParameters` methods (test oracle).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-import mujoco
 import numpy as np
 
-from .plant import MjPlant, load_model, model_path
+from .constrained import NonholonomicPlant
+from .description import PlantDescription, load_description
+from .plant import model_path
 
 
 @dataclass(frozen=True)
@@ -52,78 +53,30 @@ class WheelParameters:
         ])
 
 
-class WheelPlant(MjPlant):
-    """The MuJoCo wheel of Example 2 with its rolling contact.
+class WheelPlant(NonholonomicPlant):
+    """The MuJoCo wheel of Example 2: ``models/wheel.xml`` + ``models/wheel.toml``.
 
-    ``multiplier`` is ``lambda = [lambda1, lambda2]`` (N), the friction force on the wheel over
-    the last period; :meth:`readings` adds the normal force, the slip velocity at the contact
-    and ``|lambda| / (mu N)`` (1 is the edge of the friction cone).
+    A :class:`afc_mj.constrained.NonholonomicPlant` (``multiplier`` = ``[lambda1, lambda2]``
+    in N, the friction force on the wheel over the last period; readings: normal force, slip
+    velocity at the contact, ``|lambda| / (mu N)``) that names the wheel's geoms.
     """
 
-    joints = ("x", "y", "theta", "phi")
-    actuators = ("tau1", "tau2")
+    def __init__(self, model=None, *, control_dt: float | None = None,
+                 description: PlantDescription | None = None):
+        desc = description or load_description(model_path("wheel.toml"))
+        if control_dt is not None:
+            desc = replace(desc, control_dt=control_dt)
+        super().__init__(desc, model)
+        self.params = WheelParameters()
+        self.wheel_geom, self.ground_geom = self.pairs[0]
 
-    def __init__(self, model: mujoco.MjModel | None = None, *,
-                 params: WheelParameters = WheelParameters(), control_dt: float | None = None):
-        model = load_model(model_path("wheel.xml")) if model is None else model
-        super().__init__(model, joints=self.joints, actuators=self.actuators, control_dt=control_dt)
-        self.params = params
-        self.wheel_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "wheel")
-        self.ground_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
-        if self.wheel_geom < 0 or self.ground_geom < 0:
-            raise KeyError("wheel model needs geoms named 'wheel' and 'ground'")
-        self._wrench = np.zeros(6)
-        self._q_pre = np.zeros(4)
-        self._qd_pre = np.zeros(4)
-        self._measured = False
-
-    def reset(self, **kwargs) -> None:
-        super().reset(**kwargs)
-        self._measured = False
-
-    def step(self, tau: np.ndarray, d: np.ndarray) -> None:
-        self._q_pre, self._qd_pre = self.q.copy(), self.qd.copy()
-        super().step(tau, d)
-        self._measured = True
-
-    def contact_force(self) -> tuple[np.ndarray, float, float]:
-        """World force on the wheel at the ground contact and its friction coefficient.
-
-        ``(f_world (3,), normal force (N), mu)``; zeros if the wheel is off the ground.
-        ``mj_contactForce`` gives the force of geom1 on geom2 in the contact frame, whose
-        rows are stored in ``contact.frame``.
-        """
-        data = self.data
-        for i in range(data.ncon):
-            con = data.contact[i]
-            pair = (con.geom1, con.geom2)
-            if self.wheel_geom not in pair or self.ground_geom not in pair:
-                continue
-            mujoco.mj_contactForce(self.model, data, i, self._wrench)
-            f = con.frame.reshape(3, 3).T @ self._wrench[:3]
-            if con.geom1 == self.wheel_geom:
-                f = -f
-            return f, float(self._wrench[0]), float(con.friction[0])
-        return np.zeros(3), 0.0, float("nan")
-
-    @property
-    def multiplier(self) -> np.ndarray:
-        """``lambda = [lambda1, lambda2]`` (N) over the last period; NaN before the first step."""
-        if not self._measured:
-            return np.full(2, np.nan)
-        return self.contact_force()[0][:2]
+    def contact_force(self) -> tuple[np.ndarray, float]:
+        """Force on the wheel over the last period (world, (3,)) and the normal force (N)."""
+        lam = self.multiplier
+        return np.array([lam[0], lam[1], self._cache["normal_force"][0]]), float(
+            self._cache["normal_force"][0])
 
     def slip(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Slip velocity of the contact point, ``[xd - r thetad cos phi, yd - r thetad sin phi]`` (m/s)."""
         r = self.params.r
         return np.array([qd[0] - r * qd[2] * np.cos(q[3]), qd[1] - r * qd[2] * np.sin(q[3])])
-
-    def readings(self, t: float) -> dict[str, np.ndarray]:
-        """Contact readings of the last period; the slip at the state at its start (time ``t``)."""
-        f, normal, mu = self.contact_force()
-        ratio = np.hypot(f[0], f[1]) / (mu * normal) if normal > 0 else np.inf
-        return {
-            "normal_force": np.array(normal),
-            "slip": self.slip(self._q_pre, self._qd_pre),
-            "friction_ratio": np.array(ratio),
-        }

@@ -46,3 +46,9 @@ def example1_run():
         return cache[key]
 
     return run
+
+
+@pytest.fixture
+def rng():
+    """A seeded generator: every random test is reproducible."""
+    return np.random.default_rng(20261212)

@@ -159,7 +159,7 @@ def test_divergence_is_not_silently_absorbed_by_mujoco(in_tmp_dir):
     controller = example1.make_controller(case, plant.control_dt)
     q0, qd0 = example1.initial_state(case)
     try:
-        run(plant, controller, duration=LITERAL_DURATION, disturbance=example1.DISTURBANCE,
+        run(plant, controller, duration=LITERAL_DURATION, disturbance=example1.disturbance(),
             q0=q0, qd0=qd0, lambda_d=lambda t: np.array([case.lambda_d]))
     except SimulationDiverged:
         return

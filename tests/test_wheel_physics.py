@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from afc_mj import example2
+from afc_mj.description import PlantError
 from afc_mj.wheel import WheelParameters, WheelPlant
 
 PARAMS = WheelParameters()
@@ -71,7 +72,7 @@ class TestStructure:
     def test_missing_geom_is_named(self):
         from afc_mj.plant import model_path
         xml = model_path("wheel.xml").read_text().replace('name="ground"', 'name="floor"')
-        with pytest.raises(KeyError, match="'wheel' and 'ground'"):
+        with pytest.raises(PlantError, match="contacts.pairs: wheel.xml has no geom named 'ground'"):
             WheelPlant(mujoco.MjModel.from_xml_string(xml))
 
     def test_keyframe_rests_on_ground(self, plant):
@@ -161,8 +162,8 @@ def one_step():
         out["lam_meas"].append(plant.multiplier.copy())
         out["lam_pred"].append(PARAMS.multiplier(q0, qd0, zdd, d))
         out["qd0"].append(qd0)
-        out["normal"].append(float(r["normal_force"]))
-        out["ratio"].append(float(r["friction_ratio"]))
+        out["normal"].append(float(r["normal_force"][0]))  # one contact pair
+        out["ratio"].append(float(r["friction_ratio"][0]))
         out["slip"].append(np.linalg.norm(r["slip"]))
         out["tau"].append(tau)
         out["d"].append(d)

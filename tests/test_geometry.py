@@ -1,0 +1,78 @@
+"""Constraint geometry from MuJoCo (J, L, R) against hand derivations, on every bundled plant.
+
+The hand-derived versions are the oracles: the paper's J and L of Example 1, R of Example 2,
+and the analytic J, L / R derived in models/three_link_arm/README.md and
+models/diff_drive/README.md. Tolerance 1e-9: the generic versions come from MuJoCo's exact
+Jacobians (efc_J, mj_jac) and differ from the closed forms by rounding and by the 1e-9 kg
+carriage masses only where masses enter (they do not enter J, L or R).
+"""
+
+import numpy as np
+import pytest
+
+from afc_mj.arm import ArmParameters
+from afc_mj.constrained import build_plant
+from afc_mj.description import load_description
+from afc_mj.geometry import GeometryError, holonomic_L, rolling_R
+from afc_mj.plant import model_path
+from afc_mj.wheel import WheelParameters
+
+TOL = 1e-9
+
+
+def test_holonomic_L_is_the_implicit_function_derivative():
+    # phi(q) = q3 - q1^2 - 2 q2 (so q3 = sigma(q1, q2)); J = [-2 q1, -2, 1] at q1 = 0.5.
+    J = np.array([[-1.0, -2.0, 1.0]])
+    L = holonomic_L(J, [0, 1])
+    np.testing.assert_allclose(L, [[1, 0], [0, 1], [1.0, 2.0]], atol=1e-15)
+    np.testing.assert_allclose(J @ L, 0.0, atol=1e-15)  # PH3
+
+
+def test_holonomic_L_rejects_a_singular_partition():
+    with pytest.raises(GeometryError, match="J2 .* is singular"):
+        holonomic_L(np.array([[1.0, 0.0]]), [0])
+
+
+def test_rolling_R_of_a_knife_edge():
+    # xd = v cos phi, yd = v sin phi, written as Jc qd = 0 on q = [x, y, s, phi], free (s, phi).
+    phi = 0.7
+    Jc = np.array([[1.0, 0.0, -np.cos(phi), 0.0], [0.0, 1.0, -np.sin(phi), 0.0]])
+    R = rolling_R(Jc, [2, 3])
+    np.testing.assert_allclose(R, [[np.cos(phi), 0], [np.sin(phi), 0], [1, 0], [0, 1]], atol=1e-15)
+
+
+def test_rolling_R_rejects_constrained_free_velocities():
+    # xd + sd = 0 and sd = 0 on q = [x, s] force xd = 0: x cannot be a free coordinate.
+    with pytest.raises(GeometryError, match="restrict the free velocities"):
+        rolling_R(np.array([[1.0, 1.0], [0.0, 1.0]]), [0])
+    # sd unconstrained by the rows: the dependent velocity is not determined.
+    with pytest.raises(GeometryError, match="do not determine the dependent velocities"):
+        rolling_R(np.array([[1.0, 0.0]]), [0])
+
+
+def test_arm_J_and_L_equal_the_paper(rng):
+    """Example 1: J = [0, -2 l1 l2 sin q2] (61) in the paper's units, L = [1, 0]^T."""
+    desc = load_description(model_path("arm_circle.toml"))
+    plant = build_plant(desc)
+    params = ArmParameters()
+    for _ in range(20):
+        q = np.array([rng.uniform(-np.pi, np.pi), params.q2_star])
+        plant.reset(q=q, qd=np.array([rng.uniform(-2, 2), 0.0]))
+        np.testing.assert_allclose(plant.jacobian(), params.jacobian(q), rtol=0, atol=TOL)
+        np.testing.assert_allclose(plant.L(), [[1.0], [0.0]], rtol=0, atol=TOL)
+    # and as used by the controller: the nominal geometry is the paper's constant J(q2*)
+    np.testing.assert_allclose(plant.nominal_J, [[0.0, -2.0]], atol=TOL)
+
+
+def test_wheel_R_equals_the_paper(rng):
+    """Example 2: R(q) = [[cos phi, 0], [sin phi, 0], [1, 0], [0, 1]]."""
+    plant = build_plant(load_description(model_path("wheel.toml")))
+    plant.reset()
+    for _ in range(20):
+        plant.step(rng.uniform(-3, 3, 2), np.zeros(4))  # roll and turn to new states
+        for _ in range(50):
+            plant.step(np.zeros(2), np.zeros(4))
+        R = plant.R()
+        np.testing.assert_allclose(R, WheelParameters.R(plant.q), rtol=0, atol=TOL)
+        # R spans the velocities: the measured qd is R zd up to the slip (< 1e-2 m/s here)
+        np.testing.assert_allclose(plant.qd, R @ plant.qd[2:], atol=1e-2)
