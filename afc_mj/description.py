@@ -168,9 +168,11 @@ class PlantDescription:
         """``(position_sets, velocity_sets)`` as (free index, FuzzySet), defaults filled in."""
         ref, spec = self.reference, self.fuzzy
         position, velocity = [], []
-        # With no fuzzy section at all, every free coordinate gets default sets.
-        pos_names = list(spec.position) or list(self.free)
-        vel_names = list(spec.velocity) or list(self.free)
+        # With no coordinate listed at all, every free coordinate gets default sets on both
+        # sides; otherwise only the listed ones take part in the rule grids.
+        listed = bool(spec.position or spec.velocity)
+        pos_names = list(spec.position) if listed else list(self.free)
+        vel_names = list(spec.velocity) if listed else list(self.free)
         for name in pos_names:
             j = self.free.index(name)
             a, c = abs(ref.amplitude[j]), ref.offset[j]

@@ -86,10 +86,13 @@ def make_approximator(desc: PlantDescription, law: str):
             raise PlantError(f"{desc.source}: gains.bounds: no M_theta for group(s) {missing}")
         blocks = {b: BlockSpec(desc.gains.gamma, _projection(desc, bounds[b + suffix]))
                   for b in letters}
-    return PartitionedFuzzyApproximator(
-        n_out=len(desc.joints) if holonomic else len(desc.free), n_free=len(desc.free),
-        position_sets=position, velocity_sets=velocity, blocks=blocks, joint=joint,
-        suffix=suffix)
+    try:
+        return PartitionedFuzzyApproximator(
+            n_out=len(desc.joints) if holonomic else len(desc.free), n_free=len(desc.free),
+            position_sets=position, velocity_sets=velocity, blocks=blocks, joint=joint,
+            suffix=suffix)
+    except ValueError as err:
+        raise PlantError(f"{desc.source}: fuzzy: {err}") from None
 
 
 def reference(desc: PlantDescription) -> SinusoidReference:

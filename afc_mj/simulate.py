@@ -63,6 +63,7 @@ class SimulationDiverged(RuntimeError):
 def run(plant, controller, *, duration: float, disturbance: Callable[[float], np.ndarray],
         q0: np.ndarray | None = None, qd0: np.ndarray | None = None,
         lambda_d: Callable[[float], np.ndarray] | None = None,
+        reference: Callable[[float], tuple] | None = None,
         progress: ProgressFn | None = None, metadata: dict[str, Any] | None = None) -> Recording:
     """Simulate ``duration`` seconds of the closed loop and return the recording.
 
@@ -72,7 +73,11 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         An :class:`afc_mj.plant.MjPlant` subclass with ``multiplier``, ``readings(t)`` and
         ``geometry()`` (extra keyword arrays for the controller, e.g. ``J`` and ``L``).
     controller:
-        Object with ``reset()`` and ``control(t, q, qd, lam) -> tau``.
+        Object with ``reset()``, ``control(t, q, qd, lam, **geometry) -> tau`` and ``free``
+        (indices of the free coordinates in ``q``). The package's controllers also expose
+        ``q_ref``/``qd_ref`` (recorded), ``lambda_c``, and their parameter ``groups``
+        (``theta_norm_sq``, ``projection_active``); a controller without them is recorded
+        without those arrays. See README.md, "Your own controller".
     duration:
         Simulated time (s), > 0.
     disturbance:
@@ -81,6 +86,9 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         Initial coordinates/velocities overriding the model's keyframe.
     lambda_d:
         Desired multiplier ``lambda_d(t)``, recorded for holonomic plants.
+    reference:
+        ``(q_d, qd_d, qdd_d)(t)`` of the free coordinates, recorded as ``q_ref``/``qd_ref``;
+        default: the controller's own ``q_ref``/``qd_ref`` after each call.
     progress:
         Called with the fraction done, about every 2 % of the run.
     """
@@ -97,8 +105,10 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
            int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
     warn_before = [int(warnings[w].number) for w in bad]
     lam = plant.multiplier
-    free = controller.free
-    n_groups = len(controller.groups)
+    free = np.asarray(controller.free, dtype=int)
+    groups = getattr(controller, "groups", ())
+    n_groups = len(groups)
+    has_lambda_c = hasattr(controller, "lambda_c")
     buf: dict[str, np.ndarray] = {}
 
     def put(name: str, k: int, value) -> None:
@@ -125,8 +135,12 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         put("t", k, t)
         put("q", k, q)
         put("qd", k, qd)
-        put("q_ref", k, controller.q_ref)
-        put("qd_ref", k, controller.qd_ref)
+        if reference is not None:
+            q_d, qd_d, _ = reference(t)
+        else:
+            q_d, qd_d = controller.q_ref, controller.qd_ref
+        put("q_ref", k, q_d)
+        put("qd_ref", k, qd_d)
         put("q_free", k, q[free])
         put("qd_free", k, qd[free])
         put("tau", k, tau)
@@ -134,7 +148,8 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         put("lambda", k, lam)
         if lambda_d is not None:
             put("lambda_d", k, lambda_d(t))
-            put("lambda_c", k, controller.lambda_c)
+            if has_lambda_c:
+                put("lambda_c", k, controller.lambda_c)
         for name, value in plant.readings(t).items():
             put(name, k, value)
         if n_groups:
@@ -149,7 +164,7 @@ def run(plant, controller, *, duration: float, disturbance: Callable[[float], np
         "physics_timestep": plant.timestep,
         "duration": steps * dt,
         "steps": steps,
-        "parameter_groups": [g.name for g in controller.groups],
+        "parameter_groups": [g.name for g in groups],
     }
     meta.update(metadata or {})
     return Recording(buf, meta)
