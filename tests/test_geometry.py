@@ -76,3 +76,22 @@ def test_wheel_R_equals_the_paper(rng):
         np.testing.assert_allclose(R, WheelParameters.R(plant.q), rtol=0, atol=TOL)
         # R spans the velocities: the measured qd is R zd up to the slip (< 1e-2 m/s here)
         np.testing.assert_allclose(plant.qd, R @ plant.qd[2:], atol=1e-2)
+
+
+def diff_drive_R(psi: float, r: float = 0.1, b: float = 0.2) -> np.ndarray:
+    """Analytic R(q) of models/diff_drive (README there): rows x, y, psi, theta_l, theta_r."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[r / 2 * c, r / 2 * c], [r / 2 * s, r / 2 * s],
+                     [-r / (2 * b), r / (2 * b)], [1.0, 0.0], [0.0, 1.0]])
+
+
+def test_diff_drive_R_equals_the_analytic_R(rng):
+    plant = build_plant(load_description(model_path("diff_drive/diff_drive.toml")))
+    plant.reset()
+    for _ in range(20):
+        tau = rng.uniform(-0.05, 0.05, 2) + np.array([-0.05, 0.05])  # drive and turn left
+        for _ in range(50):
+            plant.step(tau, np.zeros(5))
+        psi = plant.q[2]
+        np.testing.assert_allclose(plant.R(), diff_drive_R(psi), rtol=0, atol=TOL)
+    assert abs(plant.q[2]) > 0.05  # the states visited really turned
