@@ -40,11 +40,11 @@ def _split(n: int, free: Sequence[int]) -> np.ndarray:
     return np.array([i for i in range(n) if i not in free], dtype=int)
 
 
-def holonomic_L(J: np.ndarray, free: Sequence[int], *, cond_max: float = 1e8) -> np.ndarray:
+def holonomic_L(J: np.ndarray, free: Sequence[int], *, cond_max: float = 1e6) -> np.ndarray:
     """``L = [I; -J2^{-1} J1]`` of (8) for ``J`` of shape ``(m, n)``; shape ``(n, n - m)``.
 
     Raises :class:`GeometryError` if ``J2`` (the columns of the dependent coordinates) is
-    not square or is singular (condition number above ``cond_max``).
+    not square or is singular: its smallest singular value at most ``max |J| / cond_max``.
     """
     m, n = J.shape
     free = np.asarray(free, dtype=int)
@@ -55,7 +55,9 @@ def holonomic_L(J: np.ndarray, free: Sequence[int], *, cond_max: float = 1e8) ->
             "free coordinate(s) were named"
         )
     J2, J1 = J[:, dep], J[:, free]
-    if not np.isfinite(np.linalg.cond(J2)) or np.linalg.cond(J2) > cond_max:
+    # Singular relative to the whole Jacobian (a 1 x 1 J2 has condition number 1 unless 0).
+    sigma = np.linalg.svd(J2, compute_uv=False)
+    if not np.all(np.isfinite(sigma)) or sigma.min() <= np.abs(J).max() / cond_max:
         raise GeometryError(
             "J2 (constraint Jacobian columns of the dependent coordinates) is singular: "
             "the free coordinates do not determine the others on the constraint"

@@ -161,3 +161,37 @@ def test_generic_run_on_a_user_copy(tmp_path):
     path = _copy(tmp_path, "arm_circle")
     rec = simulate_plant(load_description(path), "fuzzy", duration=0.05)
     assert rec["t"].shape == (50,) and np.all(np.isfinite(rec["lambda"]))
+
+
+def test_copied_three_link_arm_with_new_lengths_and_circle_runs_from_the_cli(tmp_path):
+    """The guide's promise: copy the folder, change a link length and the circle, run."""
+    src = model_path("three_link_arm/three_link_arm.xml").parent
+    dst = tmp_path / "my_arm"
+    shutil.copytree(src, dst)
+    xml = (dst / "three_link_arm.xml").read_text()
+    for old, new in (('<inertial pos="0.6 0 0"', '<inertial pos="0.5 0 0"'),
+                     ('fromto="0 0 0 0.6 0 0"', 'fromto="0 0 0 0.5 0 0"'),
+                     ('<site name="end_effector" pos="0.6 0 0"', '<site name="end_effector" pos="0.5 0 0"'),
+                     ('<site name="center" pos="0.4 0.4 0"', '<site name="center" pos="0.45 0.4 0"')):
+        assert old in xml, old
+        xml = xml.replace(old, new)
+    (dst / "three_link_arm.xml").write_text(xml)
+    toml = (dst / "three_link_arm.toml").read_text()
+    assert "targets = [0.95]" in toml
+    (dst / "three_link_arm.toml").write_text(toml.replace("targets = [0.95]", "targets = [0.9]"))
+    from afc_mj import cli
+
+    out = tmp_path / "out"
+    assert cli.main(["run", "--plant", str(dst / "three_link_arm.toml"), "--controller", "fuzzy",
+                     "--duration", "1", "--no-plots", "--out", str(out)]) == 0
+    rec = np.load(out / "three_link_arm" / "fuzzy.npz")
+    # The projected keyframe and the run stay on the new circle (the equality is near rigid).
+    assert np.abs(rec["violation"]).max() < 1e-6
+    assert np.all(np.isfinite(rec["tau"]))
+    l = np.linalg.norm(_end_effector(rec["q"], (1.0, 0.8, 0.5)) - [0.45, 0.4], axis=1)
+    np.testing.assert_allclose(l, 0.9, atol=1e-6)
+
+
+def _end_effector(q, l):
+    a = np.cumsum(q, axis=1)
+    return sum(li * np.stack([np.cos(a[:, i]), np.sin(a[:, i])], axis=1) for i, li in enumerate(l))

@@ -28,9 +28,11 @@ def test_holonomic_L_is_the_implicit_function_derivative():
     np.testing.assert_allclose(J @ L, 0.0, atol=1e-15)  # PH3
 
 
-def test_holonomic_L_rejects_a_singular_partition():
+@pytest.mark.parametrize("J", [[[1.0, 0.0]], [[0.5, -0.5, 1e-12]]], ids=["zero", "tiny-1x1"])
+def test_holonomic_L_rejects_a_singular_partition(J):
+    # A 1 x 1 J2 of 1e-12 next to entries of 0.5 is singular for every practical purpose.
     with pytest.raises(GeometryError, match="J2 .* is singular"):
-        holonomic_L(np.array([[1.0, 0.0]]), [0])
+        holonomic_L(np.array(J), list(range(len(J[0]) - 1)))
 
 
 def test_rolling_R_of_a_knife_edge():
@@ -95,3 +97,30 @@ def test_diff_drive_R_equals_the_analytic_R(rng):
         psi = plant.q[2]
         np.testing.assert_allclose(plant.R(), diff_drive_R(psi), rtol=0, atol=TOL)
     assert abs(plant.q[2]) > 0.05  # the states visited really turned
+
+
+def three_link_J(q, l=(1.0, 0.8, 0.6), c=(0.4, 0.4)) -> np.ndarray:
+    """Analytic J = dl/dq of models/three_link_arm (README there): J_k = (c - o_k) x u."""
+    a = np.cumsum(q)
+    e = np.stack([np.cos(a), np.sin(a)], axis=1)
+    o = [np.zeros(2), l[0] * e[0], l[0] * e[0] + l[1] * e[1]]
+    p = o[2] + l[2] * e[2]
+    u = (p - np.asarray(c)) / np.linalg.norm(p - np.asarray(c))
+    cross = [(c[0] - ok[0]) * u[1] - (c[1] - ok[1]) * u[0] for ok in o]
+    return np.array([cross])
+
+
+def test_three_link_J_and_L_equal_the_analytic_forms(rng):
+    plant = build_plant(load_description(model_path("three_link_arm/three_link_arm.toml")))
+    plant.reset()
+    for _ in range(20):
+        for _ in range(int(rng.integers(1, 6))):
+            plant.step(rng.uniform(-5, 5, 3), np.zeros(3))
+        # geometry = "measured": jacobian() and L() are those of the current state
+        J = three_link_J(plant.q)
+        np.testing.assert_allclose(plant.jacobian(), J, rtol=0, atol=TOL)
+        L_expected = np.vstack([np.eye(2), -J[:, :2] / J[0, 2]])
+        np.testing.assert_allclose(plant.L(), L_expected, rtol=0, atol=TOL)
+        np.testing.assert_allclose(J @ plant.L(), 0.0, atol=TOL)  # PH3
+    # The circle's centre is off the base, so J1 is not identically zero (unlike Example 1).
+    assert abs(three_link_J(plant.q)[0, 0]) > 0.05
