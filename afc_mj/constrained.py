@@ -37,8 +37,9 @@ def _load(desc: PlantDescription) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(desc.mjcf))
     except ValueError as err:
+        one_line = " ".join(str(err).split())  # MuJoCo's message spans lines
         raise PlantError(f"{desc.source}: plant.mjcf: MuJoCo could not compile "
-                         f"{desc.mjcf.name}: {err}") from None
+                         f"{desc.mjcf.name}: {one_line}") from None
 
 
 def _id(desc, model, obj, name: str, element: str, kind: str) -> int:
@@ -243,6 +244,7 @@ class HolonomicPlant(_DescribedPlant):
                                  "constraint rows")
             rows.extend(r.tolist())
         self._rows = np.asarray(rows, dtype=int)
+        self._row_eq = self.data.efc_id[self._rows].copy()
 
     def _scale(self) -> np.ndarray:
         """Per-row factor ``s``: ``J = s efc_J``, ``lambda = efc_force / s``."""
@@ -261,10 +263,18 @@ class HolonomicPlant(_DescribedPlant):
         except GeometryError as err:
             raise self._fail("plant.free", f"{err} at t = {self.time:.4f} s") from None
 
+    def _rows_valid(self) -> bool:
+        d = self.data
+        rows = self._rows
+        return (rows.size > 0 and rows[-1] < d.nefc
+                and bool(np.all(d.efc_type[rows] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)))
+                and bool(np.all(d.efc_id[rows] == self._row_eq)))
+
     def step(self, tau: np.ndarray, d: np.ndarray) -> None:
         super().step(self.B_inv @ tau, d)
         dd = self.data
-        self._find_rows()  # rows of the state at the start of the last MuJoCo step
+        if not self._rows_valid():  # rows of the state at the start of the last MuJoCo step
+            self._find_rows()
         s = self._scale()
         force = dd.efc_force[self._rows].copy()
         t = self.time - self.control_dt
@@ -359,12 +369,12 @@ class NonholonomicPlant(_DescribedPlant):
                     found[k] = i
         return found
 
-    def _forces(self):
+    def _forces(self, contacts: list[int | None]):
         d = self.data
         lam = np.zeros(self.m)
         normal = np.zeros(len(self.pairs))
         mu = np.full(len(self.pairs), np.nan)
-        for k, i in enumerate(self._contacts()):
+        for k, i in enumerate(contacts):
             if i is None:
                 continue
             mujoco.mj_contactForce(self.model, d, i, self._wrench)
@@ -413,9 +423,10 @@ class NonholonomicPlant(_DescribedPlant):
     def step(self, tau: np.ndarray, d: np.ndarray) -> None:
         q, qd = self.q.copy(), self.qd.copy()
         super().step(tau, d)
-        lam, normal, mu = self._forces()
+        contacts = self._contacts()
+        lam, normal, mu = self._forces(contacts)
         slip = []
-        for k, i in enumerate(self._contacts()):
+        for k, i in enumerate(contacts):
             slip.append(np.zeros(2) if i is None else self._slip_of(k, i, q, qd))
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.hypot(lam[0::2], lam[1::2]) / (mu * normal)

@@ -23,7 +23,8 @@ Shape = Literal["sigmoid", "gaussian"]
 def _logistic(z: np.ndarray) -> np.ndarray:
     """``1 / (1 + exp(-z))`` without overflow and with full relative accuracy in both tails."""
     e = np.exp(-np.abs(z))
-    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+    r = 1.0 / (1.0 + e)
+    return np.where(z >= 0, r, e * r)
 
 
 @dataclass(frozen=True)
@@ -71,21 +72,24 @@ class FuzzySet:
         if len(memberships) == 0:
             raise ValueError("a fuzzy set needs at least one membership function")
         self.memberships = tuple(memberships)
-        shapes = np.array([m.shape == "sigmoid" for m in self.memberships])
-        self._is_sigmoid = shapes
-        self._center = np.array([m.center for m in self.memberships])
-        self._slope = np.array([m.slope for m in self.memberships])
+        is_sigmoid = np.array([m.shape == "sigmoid" for m in self.memberships])
+        self._sig = np.flatnonzero(is_sigmoid)
+        self._gau = np.flatnonzero(~is_sigmoid)
+        center = np.array([m.center for m in self.memberships])
+        slope = np.array([m.slope for m in self.memberships])
+        self._c_sig, self._s_sig = center[self._sig], slope[self._sig]
+        self._c_gau, self._s_gau = center[self._gau], slope[self._gau]
 
     def __len__(self) -> int:
         return len(self.memberships)
 
     def membership(self, x: float) -> np.ndarray:
         """Membership degrees ``mu_i(x)``, shape ``(len(self),)``."""
-        u = x - self._center
-        # The gaussian exponent is zeroed on the sigmoid entries, where -s u^2 > 0 overflows.
-        sig = _logistic(self._slope * u)
-        gau = np.exp(np.where(self._is_sigmoid, 0.0, -self._slope * u * u))
-        return np.where(self._is_sigmoid, sig, gau)
+        out = np.empty(len(self.memberships))
+        out[self._sig] = _logistic(self._s_sig * (x - self._c_sig))
+        u = x - self._c_gau
+        out[self._gau] = np.exp(-self._s_gau * u * u)
+        return out
 
     def basis(self, x: float) -> np.ndarray:
         """Normalized memberships ``mu_i(x) / sum_j mu_j(x)``, shape ``(len(self),)``; sums to 1."""
@@ -123,8 +127,10 @@ def grid_basis(sets: Sequence[FuzzySet], x: Sequence[float]) -> np.ndarray:
     complete the denominator factorizes, so this is ``kron(basis_1(x_1), ..., basis_k(x_k))``.
     Shape ``(prod len(sets),)``.
     """
-    out = np.ones(1)
-    for s, xi in zip(sets, x, strict=True):
+    if len(sets) != len(x):
+        raise ValueError(f"{len(sets)} fuzzy inputs but {len(x)} values")
+    out = sets[0].basis(x[0])
+    for s, xi in zip(sets[1:], x[1:], strict=True):
         out = np.multiply.outer(out, s.basis(xi)).ravel()  # kron of 1-D arrays
     return out
 

@@ -37,7 +37,8 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as err:  # MuJoCo reports XML/compile errors as ValueError
-        raise ValueError(f"{path.name}: MuJoCo could not compile the model: {err}") from None
+        one_line = " ".join(str(err).split())
+        raise ValueError(f"{path.name}: MuJoCo could not compile the model: {one_line}") from None
 
 
 def _resolve(model: mujoco.MjModel, obj: mujoco.mjtObj, names: Sequence[str], kind: str) -> np.ndarray:

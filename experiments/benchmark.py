@@ -18,7 +18,8 @@ import time
 import mujoco
 import numpy as np
 
-from afc_mj import example1, example2, reproduce
+from afc_mj import example1, example2, experiment, reproduce
+from afc_mj.constrained import build_plant
 
 
 def bare_loop(plant, steps: int) -> float:
@@ -37,6 +38,12 @@ def closed_loop(simulate, case: str, duration: float, dt: float) -> float:
     return (time.perf_counter() - t0) / round(duration / dt)
 
 
+def _described(desc):
+    def simulate(law: str, *, duration: float):
+        return experiment.simulate_plant(desc, law, duration=duration)
+    return simulate
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per timing")
@@ -49,6 +56,10 @@ def main() -> None:
         ("wheel, Case 7 (fuzzy)", example2.WheelPlant(), example2.simulate, "case7_fuzzy"),
         ("wheel, Case 7 (PD)", example2.WheelPlant(), example2.simulate, "case7_pd"),
     ]
+    for name in ("three_link_arm", "diff_drive"):
+        desc = experiment.resolve(name)
+        for law in ("fuzzy", "pd"):
+            rows.append((f"{name} ({law})", build_plant(desc), _described(desc), law))
     print(f"{'plant / law':24s} {'bare us/step':>13s} {'closed us/step':>15s} {'ratio':>7s}")
     for label, plant, simulate, case in rows:
         steps = round(args.duration / plant.control_dt)

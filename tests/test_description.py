@@ -88,6 +88,8 @@ BAD_FILES = [
     ("arm_circle", {'mjcf = "arm_circle.xml"': 'mjcf = "missing.xml"'}, None,
      "plant.mjcf: file not found"),
     ("arm_circle", {"[reference]": "[reference\n"}, None, "not valid TOML"),
+    ("arm_circle", None, {'<joint name="q2"/>': '<joint name="q2" type="twist"/>'},
+     r"plant.mjcf: MuJoCo could not compile arm_circle.xml: [^\n]*twist[^\n]*$"),
     ("arm_circle", {"[fuzzy.velocity.q1]": "[fuzzy.velocity.q2]"}, None,
      r"fuzzy.velocity.q2: 'q2' is not a free coordinate \['q1'\]"),
     ("arm_circle", {'shape = "gaussian", center = 0.0, slope = 1.0':
@@ -114,7 +116,7 @@ BAD_FILES = [
     ids=["unknown-field", "unknown-joint", "unknown-actuator", "underactuated", "free-not-joint",
          "singular-partition", "too-many-free", "unknown-equality", "lambda-d-size",
          "reference-size", "disturbance-size", "negative-gain", "bad-units", "missing-mjcf",
-         "bad-toml", "fuzzy-not-free", "bad-membership", "off-manifold", "dependent-actuators",
+         "bad-toml", "bad-mjcf", "fuzzy-not-free", "bad-membership", "off-manifold", "dependent-actuators",
          "unknown-geom", "no-contact", "wheel-underactuated", "actuated-dependent"])
 def test_mistakes_fail_at_load_time_naming_element_and_problem(tmp_path, stem, edit, xml_edit,
                                                                 message):
