@@ -57,7 +57,8 @@ def _documented_columns() -> set[str]:
 
 def _matches(column: str, documented: set[str]) -> bool:
     for pattern in documented:
-        regex = re.escape(pattern).replace("<c>", "[A-Za-z0-9]+").replace("<group>", "[A-Za-z]+")
+        regex = (re.escape(pattern).replace("<c>", "[A-Za-z0-9_]+?")
+                 .replace("<group>", "[A-Za-z]+").replace("<i>", "[0-9]+"))
         if re.fullmatch(regex, column):
             return True
     return False
@@ -80,6 +81,18 @@ def test_paper_run_writes_recordings_and_documented_table(tmp_path):
     meta = json.loads(str(z["metadata"]))
     assert meta["case"]["name"] == "case3" and meta["steps"] == 200
     assert z["t"].shape == (200,) and z["lambda"].shape == (200, 1)
+
+
+def test_plant_run_columns_are_documented_too(tmp_path):
+    """`run --plant` on the three-link arm and the robot: joint-named and numbered columns."""
+    for plant in ("three_link_arm", "diff_drive"):
+        assert cli.main(["run", "--plant", plant, "--controller", "all", "--duration", "0.05",
+                         "--no-plots", "--out", str(tmp_path)]) == 0
+        with open(tmp_path / plant / "metrics.csv") as f:
+            rows = list(csv.DictReader(f))
+        assert [r["law"] for r in rows] == ["fuzzy", "pd"]  # no regressor supplied
+        documented = _documented_columns()
+        assert not [c for c in rows[0] if not _matches(c, documented)]
 
 
 def test_figures_are_written(tmp_path):
