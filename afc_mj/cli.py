@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             desc = experiment.resolve(args.plant)
             laws = experiment.available_laws(desc) if args.controller == "all" else [args.controller]
             experiment.run_plant(desc.source, laws, args.out, duration=args.duration,
-                                 plots=not args.no_plots, report=reproduce._stderr)
+                                 plots=not args.no_plots, report=reproduce.stderr_report)
         elif args.name == "paper":
             reproduce.run_paper(args.out, duration=args.duration or 20.0,
                                 plots=not args.no_plots, jobs=args.jobs)

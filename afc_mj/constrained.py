@@ -20,7 +20,7 @@ import numpy as np
 
 from .description import PlantDescription, PlantError
 from .geometry import GeometryError, efc_jacobian, holonomic_L, rolling_R
-from .plant import MjPlant
+from .plant import MjPlant, load_model
 
 _EQ_ROWS = {
     int(mujoco.mjtEq.mjEQ_CONNECT): 3,
@@ -32,14 +32,10 @@ MANIFOLD_TOL = 1e-6  # max |residual| of the initial state (m or rad), and of J 
 
 
 def _load(desc: PlantDescription) -> mujoco.MjModel:
-    if not desc.mjcf.is_file():
-        raise PlantError(f"{desc.source}: plant.mjcf: file not found: {desc.mjcf}")
     try:
-        return mujoco.MjModel.from_xml_path(str(desc.mjcf))
-    except ValueError as err:
-        one_line = " ".join(str(err).split())  # MuJoCo's message spans lines
-        raise PlantError(f"{desc.source}: plant.mjcf: MuJoCo could not compile "
-                         f"{desc.mjcf.name}: {one_line}") from None
+        return load_model(desc.mjcf)
+    except (FileNotFoundError, ValueError) as err:
+        raise PlantError(f"{desc.source}: plant.mjcf: {err}") from None
 
 
 def _id(desc, model, obj, name: str, element: str, kind: str) -> int:

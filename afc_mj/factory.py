@@ -13,8 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-import numpy as np
-
 from .approximator import (
     ArmRegressor,
     BlockSpec,
@@ -127,7 +125,3 @@ def make_controller(desc: PlantDescription, plant, law: str, *,
 def lambda_d(desc: PlantDescription):
     """``lambda_d(t)`` for holonomic plants, else None."""
     return constant(desc.holonomic.lambda_d) if desc.kind == "holonomic" else None
-
-
-def zeros(n: int) -> np.ndarray:
-    return np.zeros(n)

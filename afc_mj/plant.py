@@ -33,12 +33,12 @@ def load_model(path: str | Path) -> mujoco.MjModel:
     """Compile an MJCF file, with a one-line error naming the file on failure."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"MJCF file not found: {path}")
+        raise FileNotFoundError(f"file not found: {path}")
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as err:  # MuJoCo reports XML/compile errors as ValueError
-        one_line = " ".join(str(err).split())
-        raise ValueError(f"{path.name}: MuJoCo could not compile the model: {one_line}") from None
+        one_line = " ".join(str(err).split())  # MuJoCo's message spans lines
+        raise ValueError(f"MuJoCo could not compile {path.name}: {one_line}") from None
 
 
 def _resolve(model: mujoco.MjModel, obj: mujoco.mjtObj, names: Sequence[str], kind: str) -> np.ndarray:

@@ -129,12 +129,12 @@ def _simulate_one(args) -> tuple[str, Recording, float]:
     return case, rec, time.perf_counter() - t0
 
 
-def _stderr(msg: str) -> None:
+def stderr_report(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
 def run_experiment(name: str, out: str | Path, *, duration: float = 20.0, plots: bool = True,
-                   jobs: int | None = None, report: Reporter | None = _stderr) -> list[dict]:
+                   jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
     """Run every case of experiment ``name`` into ``out/name``; return the metrics rows."""
     exp = get_experiment(name)
     if not (duration > 0):
@@ -171,7 +171,7 @@ def run_experiment(name: str, out: str | Path, *, duration: float = 20.0, plots:
 
 
 def run_paper(out: str | Path, *, duration: float = 20.0, plots: bool = True,
-              jobs: int | None = None, report: Reporter | None = _stderr) -> list[dict]:
+              jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
     """Both examples into ``out``, plus the combined table ``out/metrics.{csv,md}``."""
     rows: list[dict] = []
     for name in PAPER:
