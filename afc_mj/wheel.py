@@ -34,6 +34,11 @@ class WheelParameters:
         c, s = np.cos(q[3]), np.sin(q[3])
         return np.array([[c, 0.0], [s, 0.0], [1.0, 0.0], [0.0, 1.0]])
 
+    def slip(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Rolling residual ``[xd - r thetad cos phi, yd - r thetad sin phi]`` (m/s), i.e. J(q) qd."""
+        return np.array([qd[0] - self.r * qd[2] * np.cos(q[3]),
+                         qd[1] - self.r * qd[2] * np.sin(q[3])])
+
     def reduced_inertia(self) -> np.ndarray:
         """``A_R = R^T M R = diag(m + I_theta, I_phi)`` (PN1), shape ``(2, 2)``."""
         return np.diag([self.m + self.i_theta, self.i_phi])
@@ -71,12 +76,5 @@ class WheelPlant(NonholonomicPlant):
         self.wheel_geom, self.ground_geom = self.pairs[0]
 
     def contact_force(self) -> tuple[np.ndarray, float]:
-        """Force on the wheel over the last period (world, (3,)) and the normal force (N)."""
-        lam = self.multiplier
-        return np.array([lam[0], lam[1], self._cache["normal_force"][0]]), float(
-            self._cache["normal_force"][0])
-
-    def slip(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Slip velocity of the contact point, ``[xd - r thetad cos phi, yd - r thetad sin phi]`` (m/s)."""
-        r = self.params.r
-        return np.array([qd[0] - r * qd[2] * np.cos(q[3]), qd[1] - r * qd[2] * np.sin(q[3])])
+        """``(lambda (2,), normal force)`` on the wheel over the last period (N)."""
+        return self.multiplier, float(self._cache["normal_force"][0])

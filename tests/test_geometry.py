@@ -124,3 +124,13 @@ def test_three_link_J_and_L_equal_the_analytic_forms(rng):
         np.testing.assert_allclose(J @ plant.L(), 0.0, atol=TOL)  # PH3
     # The circle's centre is off the base, so J1 is not identically zero (unlike Example 1).
     assert abs(three_link_J(plant.q)[0, 0]) > 0.05
+
+
+def test_wheel_slip_reading_is_the_papers_rolling_residual():
+    """The generic slip (contact-point Jacobian times qd) is xd - thetad cos phi, yd - thetad sin phi."""
+    from afc_mj import example2
+
+    rec = example2.simulate("case7_fuzzy", duration=1.0)
+    q, qd = rec["q"], rec["qd"]
+    expected = np.array([WheelParameters().slip(a, b) for a, b in zip(q, qd, strict=True)])
+    np.testing.assert_allclose(rec["slip"], expected, rtol=0, atol=TOL)
