@@ -34,6 +34,7 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
         "example": meta.get("example", ""),
         "case": meta.get("case", {}).get("name", ""),
         "law": meta.get("case", {}).get("law", ""),
+        "rules": int(meta.get("rule_count", 0)),
     }
     err = rec["q_free"] - rec["q_ref"]
     for j, name in enumerate(meta["free_coordinates"]):

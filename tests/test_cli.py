@@ -73,6 +73,10 @@ def test_paper_run_writes_recordings_and_documented_table(tmp_path):
     assert [r["case"] for r in rows][:6] == ["case1", "case2", "case3", "case4", "case5",
                                              "case2_perturbed"]
     assert len(rows) == 12
+    rules = {r["case"]: int(r["rules"]) for r in rows}
+    # Remark 6.1: 5 + 15 + 5 rules in Example 1, 3 + 6 in Example 2; none without fuzzy term.
+    assert rules["case1"] == 25 and rules["case6_fuzzy"] == 9
+    assert rules["case4"] == rules["case5"] == rules["case7_regressor"] == 0
     documented = _documented_columns()
     undocumented = [c for c in rows[0] if not _matches(c, documented)]
     assert not undocumented, f"columns missing from README's metrics table: {undocumented}"
