@@ -88,10 +88,6 @@ class _DescribedPlant(MjPlant):
     def _fail(self, element: str, problem: str) -> PlantError:
         return PlantError(f"{self.desc.source}: {element}: {problem}")
 
-    def geometry(self) -> dict[str, np.ndarray]:
-        """Extra arrays passed to the controller each step (none by default)."""
-        return {}
-
 
 class HolonomicPlant(_DescribedPlant):
     """A plant whose named equality constraints carry lambda (Sec. II-B, Case 1).
@@ -417,21 +413,21 @@ class NonholonomicPlant(_DescribedPlant):
         self._measured = False
 
     def step(self, tau: np.ndarray, d: np.ndarray) -> None:
-        q, qd = self.q.copy(), self.qd.copy()
+        qd = self.qd.copy()  # velocity at the start of the step, where the contacts are
         super().step(tau, d)
         contacts = self._contacts()
         lam, normal, mu = self._forces(contacts)
         slip = []
         for k, i in enumerate(contacts):
-            slip.append(np.zeros(2) if i is None else self._slip_of(k, i, q, qd))
+            slip.append(np.zeros(2) if i is None else self._slip_of(k, i, qd))
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.hypot(lam[0::2], lam[1::2]) / (mu * normal)
         self._cache = {"lambda": lam, "normal_force": normal, "slip": np.concatenate(slip),
                        "friction_ratio": np.where(normal > 0, ratio, np.inf)}
         self._measured = True
 
-    def _slip_of(self, k: int, i: int, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        # data holds the start-of-step kinematics after mj_step, i.e. the state (q, qd).
+    def _slip_of(self, k: int, i: int, qd: np.ndarray) -> np.ndarray:
+        # data holds the start-of-step kinematics after mj_step, the state qd belongs to.
         m, d = self.model, self.data
         body = int(m.geom_bodyid[self.pairs[k][0]])
         mujoco.mj_jac(m, d, self._jacp, None, self._wheel_point(k, i), body)
