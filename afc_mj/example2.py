@@ -46,9 +46,6 @@ def _cases():
 
 CASES: dict[str, Example2Case] = {c.name: c for c in _cases()}
 
-FREE = (2, 3)  # z = [theta, phi] in q = [x, y, theta, phi]
-
-
 @cache
 def base_description() -> PlantDescription:
     """The bundled ``models/wheel.toml``."""

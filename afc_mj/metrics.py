@@ -25,6 +25,11 @@ def _max_abs(x: np.ndarray) -> float:
     return float(np.max(np.abs(x))) if x.size else float("nan")
 
 
+def per_contact_norm(xy: np.ndarray) -> np.ndarray:
+    """``|(x, y)|`` per rolling contact: ``(N, 2k)`` world components to ``(N, k)`` magnitudes."""
+    return np.linalg.norm(xy.reshape(len(xy), -1, 2), axis=2)
+
+
 def run_metrics(rec: Recording) -> dict[str, float | str]:
     """Metrics of one recording (see the README for every column)."""
     meta = rec.metadata
@@ -50,12 +55,11 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
     if "violation" in rec.arrays:
         row["max_violation"] = _max_abs(rec["violation"])
     if "slip" in rec.arrays:
-        # Per contact: slip speed |v_t| and |lambda| from the (x, y) pair of each contact.
-        slip = np.linalg.norm(rec["slip"].reshape(len(t), -1, 2), axis=2)
+        slip = per_contact_norm(rec["slip"])
         row["rms_slip"] = _rms(slip)
         row["max_slip"] = _max_abs(slip)
         row["max_friction_ratio"] = _max_abs(rec["friction_ratio"])
-        row["peak_lambda"] = _max_abs(np.linalg.norm(rec["lambda"].reshape(len(t), -1, 2), axis=2))
+        row["peak_lambda"] = _max_abs(per_contact_norm(rec["lambda"]))
     if "projection_active" in rec.arrays:
         active = rec["projection_active"]
         for j, g in enumerate(meta["parameter_groups"]):

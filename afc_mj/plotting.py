@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .fuzzy import FuzzySet  # noqa: E402
+from .metrics import per_contact_norm  # noqa: E402
 from .simulate import Recording  # noqa: E402
 
 STYLES = ["--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 2))]
@@ -65,11 +66,13 @@ def path_xy(recs: Sequence[Recording], labels: Sequence[str], title: str, path: 
 
 
 def slip(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path) -> Path:
-    """Slip speed at the contact, ``|v_contact|`` (Example 2)."""
+    """Slip speed ``|v_contact|`` of each rolling contact (as the metrics table measures it)."""
     fig, ax = plt.subplots(figsize=(6, 3.2))
     for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
-        ax.plot(rec["t"], np.linalg.norm(rec["slip"], axis=1), linestyle=STYLES[i % len(STYLES)],
-                label=label)
+        speeds = per_contact_norm(rec["slip"])
+        for k in range(speeds.shape[1]):
+            name = label if speeds.shape[1] == 1 else f"{label}, contact {k}"
+            ax.plot(rec["t"], speeds[:, k], linestyle=STYLES[(i + k) % len(STYLES)], label=name)
     ax.set(xlabel="t (s)", ylabel="slip speed (m/s)", title=title)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
