@@ -2,7 +2,8 @@
 
     afc-mj list
     afc-mj run NAME [--out DIR] [--duration S] [--no-plots] [--jobs N]
-    afc-mj run --plant PLANT [--controller NAME] [--out DIR] [--duration S] [--no-plots]
+    afc-mj run --plant PLANT [--task T.toml] [--controller NAME|all|C.toml] [--out DIR]
+               [--duration S] [--no-plots] [--jobs N]
 """
 
 from __future__ import annotations
@@ -12,8 +13,12 @@ import math
 import sys
 from pathlib import Path
 
-from . import __version__, experiment, factory, reproduce
-from .simulate import SimulationDiverged
+from . import __version__, paper
+from .physics.mjcf import bundled_plants
+from .run import commands
+from .run.loop import RunFailed
+from .specs.controller import LAWS
+from .specs.errors import SpecError
 
 
 def _positive_seconds(text: str) -> float:
@@ -37,57 +42,67 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="afc-mj", description=__doc__)
+    parser = argparse.ArgumentParser(prog="afc-mj", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"afc-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the experiments and their cases")
+    sub.add_parser("list", help="list the experiments, bundled plants and controllers")
     run = sub.add_parser("run", help="run an experiment headless into a folder")
     run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
-    run.add_argument("--plant", help="a plant description (.toml path or bundled plant name)")
-    run.add_argument("--controller", default="fuzzy",
-                     help=f"with --plant: {', '.join(factory.LAWS)} or 'all' (default: fuzzy)")
+    run.add_argument("--plant", help="a plant: a bundled plant's name or a .toml path")
+    run.add_argument("--task", help="with --plant: a .toml file with a [task] table (default: "
+                                    "the plant file's, or the paper's for the paper's plants)")
+    run.add_argument("--controller", default=None,
+                     help=f"with --plant: {', '.join(LAWS)}, all, or a .toml file with a "
+                          "[controller] table (default: fuzzy)")
     run.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
     run.add_argument("--duration", type=_positive_seconds, default=None,
-                     help="simulated seconds per run (default: 20 as in the paper; with "
-                          "--plant, the description's)")
+                     help="simulated seconds per run (default: the task's, 20 in the paper)")
     run.add_argument("--no-plots", action="store_true", help="skip the figures")
     run.add_argument("--jobs", type=_positive_int, default=None,
-                     help="runs in parallel (default: number of CPUs)")
+                     help="runs in parallel processes (default: number of CPUs)")
     return parser
+
+
+def _list() -> None:
+    print("experiments (afc-mj run NAME):")
+    for name, text in paper.EXAMPLES.items():
+        print(f"  {name:10s} {text}")
+        print(f"  {'':10s} cases: {', '.join(c.name for c in paper.cases(name))}")
+    print(f"  {'paper':10s} every experiment above, one combined metrics table")
+    print("plants (afc-mj run --plant NAME_OR_TOML):")
+    for name, path in bundled_plants().items():
+        print(f"  {name:16s} {path.parent.name}/{path.name}")
+    print(f"controllers (--controller): {', '.join(LAWS)}, all (regressor only on plants that "
+          "supply one), or a .toml file")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "list":
-        print("experiments (afc-mj run NAME):")
-        for exp in reproduce.EXPERIMENTS.values():
-            print(f"  {exp.name:10s} {exp.description}")
-            print(f"  {'':10s} cases: {', '.join(exp.cases)}")
-        print(f"  {'paper':10s} every experiment above, one combined metrics table")
-        print("plants (afc-mj run --plant NAME_OR_TOML):")
-        for name, path in experiment.bundled_plants().items():
-            print(f"  {name:16s} {path.parent.name}/{path.name}")
-        print(f"controllers (--controller): {', '.join(factory.LAWS)}, all "
-              "(regressor only on plants that supply one)")
+        _list()
         return 0
     if (args.name is None) == (args.plant is None):
         parser.error("give either an experiment NAME or --plant PLANT")
+    if args.plant is None and (args.task is not None or args.controller is not None):
+        parser.error("--task and --controller go with --plant (the paper's experiments fix both)")
     try:
         if args.plant is not None:
-            desc = experiment.resolve(args.plant)
-            laws = experiment.available_laws(desc) if args.controller == "all" else [args.controller]
-            experiment.run_plant(desc.source, laws, args.out, duration=args.duration,
-                                 plots=not args.no_plots, report=reproduce.stderr_report)
+            plant, task, controllers = commands.plant_specs(args.plant, args.task, args.controller)
+            commands.run_plant(plant, task, controllers, args.out, duration=args.duration,
+                               plots=not args.no_plots, jobs=args.jobs)
         elif args.name == "paper":
-            reproduce.run_paper(args.out, duration=args.duration or 20.0,
-                                plots=not args.no_plots, jobs=args.jobs)
+            commands.run_paper(args.out, duration=args.duration, plots=not args.no_plots,
+                               jobs=args.jobs)
+        elif args.name in paper.EXAMPLES:
+            commands.run_example(args.name, args.out, duration=args.duration,
+                                 plots=not args.no_plots, jobs=args.jobs)
         else:
-            reproduce.run_experiment(args.name, args.out, duration=args.duration or 20.0,
-                                     plots=not args.no_plots, jobs=args.jobs)
-    except (KeyError, ValueError, FileNotFoundError, SimulationDiverged) as err:
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
-        print(f"afc-mj: error: {msg}", file=sys.stderr)
+            known = ", ".join([*paper.EXAMPLES, "paper"])
+            raise SpecError(f"unknown experiment {args.name!r}; known: {known}")
+    except (SpecError, RunFailed) as err:
+        print(f"afc-mj: error: {err}", file=sys.stderr)
         return 2
     print(f"results in {args.out}")
     return 0

@@ -13,7 +13,7 @@ from afc_mj import example1
 from afc_mj.approximator import ArmRegressor, BlockSpec, PartitionedFuzzyApproximator
 from afc_mj.arm import ArmParameters
 from afc_mj.fuzzy import (
-    FuzzySet,
+    FuzzyPartition,
     Membership,
     example1_position_sets,
     example1_velocity_sets,
@@ -54,7 +54,7 @@ def _paper_velocity_memberships(x: float) -> np.ndarray:
     ])
 
 
-class TestFuzzySets:
+class TestFuzzyPartitions:
     # The overflow warning is the subject of test_basis_is_warning_free, not of this test.
     @pytest.mark.filterwarnings("ignore:overflow encountered in exp:RuntimeWarning")
     @pytest.mark.parametrize("make", PAPER_SETS.values(), ids=PAPER_SETS.keys())
@@ -90,12 +90,12 @@ class TestFuzzySets:
         for x in np.linspace(-4.0, 4.0, 161):
             # Same elementary functions evaluated in a different order: rounding only.
             np.testing.assert_allclose(fs.membership(x), formula(x), rtol=1e-12, atol=1e-300)
-            # Membership.__call__ (scalar path) agrees with the vectorized FuzzySet path.
+            # Membership.__call__ (scalar path) agrees with the vectorized FuzzyPartition path.
             np.testing.assert_allclose([m(x) for m in fs.memberships], fs.membership(x),
                                        rtol=1e-12, atol=1e-300)
 
     def test_uniform_reproduces_example1_position_sets(self):
-        uniform = FuzzySet.uniform(-2.0, 2.0, 5)
+        uniform = FuzzyPartition.uniform(-2.0, 2.0, 5)
         paper = example1_position_sets()
         assert len(uniform) == len(paper) == 5
         got = [(m.shape, m.center, m.slope) for m in uniform.memberships]
@@ -106,14 +106,14 @@ class TestFuzzySets:
 
     def test_uniform_reproduces_example1_velocity_sets(self):
         # Documented: Example 1's qdot^1 sets are uniform(-1, 1, 3, gaussian_scale=1).
-        uniform = FuzzySet.uniform(-1.0, 1.0, 3, gaussian_scale=1.0)
+        uniform = FuzzyPartition.uniform(-1.0, 1.0, 3, gaussian_scale=1.0)
         got = [(m.shape, m.center, m.slope) for m in uniform.memberships]
         assert got == [("sigmoid", -1.0, -5.0), ("gaussian", 0.0, 1.0), ("sigmoid", 1.0, 5.0)]
         assert got == [(m.shape, m.center, m.slope) for m in example1_velocity_sets().memberships]
 
     def test_uniform_scales_with_spacing(self):
         # h = 0.5: gaussian slope 2 / h^2 = 8, shoulder slope 5 / h = 10.
-        fs = FuzzySet.uniform(-1.0, 1.0, 5)
+        fs = FuzzyPartition.uniform(-1.0, 1.0, 5)
         assert [m.slope for m in fs.memberships] == [-10.0, 8.0, 8.0, 8.0, 10.0]
 
     @pytest.mark.parametrize(
@@ -124,7 +124,7 @@ class TestFuzzySets:
     )
     def test_uniform_rejects_bad_input(self, args, match):
         with pytest.raises(ValueError, match=match):
-            FuzzySet.uniform(*args)
+            FuzzyPartition.uniform(*args)
 
     @pytest.mark.parametrize(
         "kwargs, match",
@@ -231,7 +231,7 @@ def _loop_regressor(pos, vel, n_out, n_free, q1, qd1, z1, z2):
     Column order: block, then zeta index k, then output i, then rule (first input slowest).
     """
     def rule_weights(inputs):
-        """inputs: (value, FuzzySet) pairs, first input slowest in the rule order."""
+        """inputs: (value, FuzzyPartition) pairs, first input slowest in the rule order."""
         w = []
         for rule in itertools.product(*(range(len(s)) for _, s in inputs)):
             prod = 1.0
@@ -266,7 +266,7 @@ class TestGeneralApproximator:
 
     @pytest.fixture
     def setup(self):
-        pos = [(0, example1_position_sets()), (1, FuzzySet.uniform(-1.0, 1.0, 3))]
+        pos = [(0, example1_position_sets()), (1, FuzzyPartition.uniform(-1.0, 1.0, 3))]
         vel = [(1, example1_velocity_sets())]
         blocks = {b: BlockSpec(1.0 + i, SmoothProjection(10.0 * (i + 1), 1.0))
                   for i, b in enumerate("MCG")}

@@ -28,7 +28,6 @@ This is exact for constant ``e`` and stable for every ``k_lambda >= 0``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -41,25 +40,16 @@ class ForceFeedback:
     ----------
     k_lambda:
         Force feedback gain (``>= 0``).
-    lambda_d:
-        Desired multiplier ``lambda_d(t)``, shape ``(m,)``, in the paper's units.
     mode:
         ``"implicit"`` (sound, default) or ``"literal"`` (unstable for ``k_lambda > 1``).
     """
 
-    def __init__(
-        self,
-        k_lambda: float,
-        lambda_d: Callable[[float], np.ndarray],
-        *,
-        mode: Literal["implicit", "literal"] = "implicit",
-    ):
+    def __init__(self, k_lambda: float, *, mode: Literal["implicit", "literal"] = "implicit"):
         if not (np.isfinite(k_lambda) and k_lambda >= 0):
             raise ValueError(f"k_lambda must be finite and >= 0, got {k_lambda}")
         if mode not in ("implicit", "literal"):
             raise ValueError(f"force feedback mode must be 'implicit' or 'literal', got {mode!r}")
         self.k_lambda = float(k_lambda)
-        self.lambda_d = lambda_d
         self.mode = mode
         self._gain = self.k_lambda / (1.0 + self.k_lambda)
         self._last_command: np.ndarray | None = None
@@ -68,13 +58,12 @@ class ForceFeedback:
         """Forget history."""
         self._last_command = np.zeros(m)
 
-    def command(self, t: float, lam_measured: np.ndarray) -> np.ndarray:
-        """``lambda_c(t)`` given the latest measured multiplier (shape ``(m,)``).
+    def command(self, lam_measured: np.ndarray, lam_d: np.ndarray) -> np.ndarray:
+        """``lambda_c`` given the latest measured multiplier and ``lambda_d``, shape ``(m,)``.
 
         A non-finite measurement means "none yet" (before the first physics step): the
         command is then the feedforward ``lambda_d``.
         """
-        lam_d = self.lambda_d(t)
         if self._last_command is None:
             self.reset(lam_measured.shape[0])
         if not np.all(np.isfinite(lam_measured)):

@@ -11,21 +11,23 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .fuzzy import FuzzySet  # noqa: E402
+from ..control.fuzzy import FuzzyPartition  # noqa: E402
+from ..files import atomic_path  # noqa: E402
+from ..run.recording import Recording  # noqa: E402
 from .metrics import per_contact_norm  # noqa: E402
-from .simulate import Recording  # noqa: E402
 
 STYLES = ["--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 2))]
 
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path
 
 
-def memberships(sets: FuzzySet, lo: float, hi: float, xlabel: str, title: str, path: Path) -> Path:
+def memberships(sets: FuzzyPartition, lo: float, hi: float, xlabel: str, title: str, path: Path) -> Path:
     """Membership functions of one input over ``[lo, hi]`` (Fig. 5(a), (b))."""
     x = np.linspace(lo, hi, 801)
     fig, ax = plt.subplots(figsize=(6, 3.2))

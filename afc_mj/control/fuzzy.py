@@ -59,8 +59,8 @@ class Membership:
         return np.exp(-self.slope * (x - self.center) ** 2)
 
 
-class FuzzySet:
-    """The fuzzy sets on one scalar input, evaluated together.
+class FuzzyPartition:
+    """The fuzzy sets partitioning one scalar input, evaluated together.
 
     Parameters
     ----------
@@ -98,14 +98,15 @@ class FuzzySet:
 
     @classmethod
     def uniform(cls, low: float, high: float, count: int, *, gaussian_scale: float = 2.0,
-                shoulder_scale: float = 5.0) -> FuzzySet:
+                shoulder_scale: float = 5.0) -> FuzzyPartition:
         """Default partition of ``[low, high]`` in the style of Sec. VI (Remark 6.1).
 
         ``count`` centres spread evenly over the expected range, sigmoid shoulders at the two
         ends and gaussians in between, with slopes that scale with the centre spacing ``h``
         so that neighbouring sets overlap as in Fig. 5: gaussian slope
         ``gaussian_scale / h**2``, shoulder slope ``shoulder_scale / h``. Example 1's sets are
-        ``uniform(-2, 2, 5)`` on q1 and ``uniform(-1, 1, 3, gaussian_scale=1)`` on qd1.
+        ``uniform(-2, 2, 5)`` on q1 and ``uniform(-1, 1, 3, gaussian_scale=1)`` on qd1
+        (``afc_mj.paper`` holds the printed sets).
         """
         if not (np.isfinite(low) and np.isfinite(high)) or high <= low:
             raise ValueError(f"fuzzy range must satisfy low < high, got [{low}, {high}]")
@@ -120,7 +121,7 @@ class FuzzySet:
         return cls(ms)
 
 
-def grid_basis(sets: Sequence[FuzzySet], x: Sequence[float]) -> np.ndarray:
+def grid_basis(sets: Sequence[FuzzyPartition], x: Sequence[float]) -> np.ndarray:
     """Normalized basis of the full rule grid over several inputs (Kronecker order).
 
     ``xi_{i1..ik}(x) = prod_j mu_{j,ij}(x_j) / sum over all rules``; because the rule grid is
@@ -133,42 +134,3 @@ def grid_basis(sets: Sequence[FuzzySet], x: Sequence[float]) -> np.ndarray:
     for s, xi in zip(sets[1:], x[1:], strict=True):
         out = np.multiply.outer(out, s.basis(xi)).ravel()  # kron of 1-D arrays
     return out
-
-
-# The paper's fuzzy sets (Sec. VI).
-
-def example1_position_sets() -> FuzzySet:
-    """Five sets on q^1 of Example 1: A_1^1 ... A_1^5, Fig. 5(a)."""
-    return FuzzySet([
-        Membership("sigmoid", -2.0, -5.0, "negative large"),
-        Membership("gaussian", -1.0, 2.0, "near -1"),
-        Membership("gaussian", 0.0, 2.0, "near 0"),
-        Membership("gaussian", 1.0, 2.0, "near 1"),
-        Membership("sigmoid", 2.0, 5.0, "positive large"),
-    ])
-
-
-def example1_velocity_sets() -> FuzzySet:
-    """Three sets on qdot^1 of Example 1: A_2^1 ... A_2^3, Fig. 5(b)."""
-    return FuzzySet([
-        Membership("sigmoid", -1.0, -5.0, "negative"),
-        Membership("gaussian", 0.0, 1.0, "near 0"),
-        Membership("sigmoid", 1.0, 5.0, "positive"),
-    ])
-
-
-def example2_heading_sets() -> FuzzySet:
-    """Three sets on phi of Example 2: A_3^1 ... A_3^3."""
-    return FuzzySet([
-        Membership("sigmoid", -1.0, -5.0, "negative"),
-        Membership("gaussian", 0.0, 1.0, "near zero"),
-        Membership("sigmoid", 1.0, 5.0, "positive"),
-    ])
-
-
-def example2_heading_rate_sets() -> FuzzySet:
-    """Two sets on phidot of Example 2: A_4^1 (negative), A_4^2 (positive)."""
-    return FuzzySet([
-        Membership("sigmoid", -0.5, -1.0, "negative"),
-        Membership("sigmoid", 0.5, 1.0, "positive"),
-    ])

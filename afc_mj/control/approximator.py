@@ -12,7 +12,7 @@
   where ``y_m`` is the normalized basis over the position sets (``R_m`` rules) and ``y_c``
   the basis over the position x velocity sets (``R_c`` rules). ``I ⊗ y^T`` gives each output
   its own weights, as ``Y_ML = [[Y_m, 0], [0, Y_m]]`` in Example 1.
-* :class:`ArmRegressor` is the classical regressor of Case 5 (Remark 3.5) for Example 1.
+* The classical regressors of the baselines are in :mod:`afc_mj.control.regressors`.
 
 Each approximator lists its parameter *groups*: the slices of ``theta`` that get their own
 adaptation gain and projection ((54)-(56): one per block in Example 1; Example 2 projects the
@@ -27,7 +27,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .fuzzy import FuzzySet, grid_basis
+from .fuzzy import FuzzyPartition, grid_basis
 from .projection import Projection
 
 
@@ -70,7 +70,7 @@ class PartitionedFuzzyApproximator:
     n_free:
         Number of free coordinates ``kappa`` (length of ``zeta1``, ``zeta2``).
     position_sets, velocity_sets:
-        ``(free-coordinate index, FuzzySet)`` pairs: the inputs of the rule grids. The
+        ``(free-coordinate index, FuzzyPartition)`` pairs: the inputs of the rule grids. The
         position sets feed ``y_m`` (and ``y_g``); position x velocity sets feed ``y_c``.
     blocks:
         Which blocks to build, mapping ``"M"``, ``"C"``, ``"G"`` to a :class:`BlockSpec`, or
@@ -87,8 +87,8 @@ class PartitionedFuzzyApproximator:
         *,
         n_out: int,
         n_free: int,
-        position_sets: Sequence[tuple[int, FuzzySet]],
-        velocity_sets: Sequence[tuple[int, FuzzySet]],
+        position_sets: Sequence[tuple[int, FuzzyPartition]],
+        velocity_sets: Sequence[tuple[int, FuzzyPartition]],
         blocks: dict[str, BlockSpec],
         joint: BlockSpec | None = None,
         suffix: str = "L",
@@ -146,6 +146,16 @@ class PartitionedFuzzyApproximator:
         return i.ravel(), cols.ravel()
 
     @property
+    def position_partitions(self) -> list[tuple[int, FuzzyPartition]]:
+        """``(free index, partition)`` of every position input (feeding ``y_m``)."""
+        return list(zip(self._pos_idx, self._pos_sets, strict=True))
+
+    @property
+    def velocity_partitions(self) -> list[tuple[int, FuzzyPartition]]:
+        """``(free index, partition)`` of every velocity input (feeding ``y_c``)."""
+        return list(zip(self._vel_idx, self._vel_sets, strict=True))
+
+    @property
     def rule_count(self) -> int:
         """Number of fuzzy IF-THEN rules: ``R_m`` per M/G block plus ``R_c`` for C (Remark 6.1)."""
         counts = {"M": self.rules_m, "C": self.rules_c, "G": self.rules_m}
@@ -175,55 +185,3 @@ class PartitionedFuzzyApproximator:
                 vals = y_m
             Y[rows, cols] = np.concatenate([vals] * self.n_out)  # the same entries on every output
         return Y
-
-
-class ArmRegressor:
-    """Classical regressor of Case 5 for Example 1: ``F = Y(q1, qd1, zeta1, zeta2) [m1, m2]^T``.
-
-    From (60) restricted to the circle ``q2 = q2*`` (reduced form (9)) with
-    ``zeta1 = qdd_d - p (qd1 - qd_d)``, ``zeta2 = qd_d - p (q1 - q_d)``::
-
-        Y11 = l1^2 zeta1 + l1 g cos q1
-        Y12 = (l1^2 + l2^2 + 2 l1 l2 cos q2*) zeta1 + l1 g cos q1 + l2 g cos(q1 + q2*)
-        Y21 = 0
-        Y22 = (l2^2 + l1 l2 cos q2*) zeta1 + l1 l2 sin q2* qd1 zeta2 + l2 g cos(q1 + q2*)
-
-    With ``l1 = l2 = 1`` this is the paper's ``Y11 ... Y14``, with ``Y14``'s middle term
-    multiplying ``zeta2`` (the printed formula repeats ``zeta1`` there, a typo: the term is
-    ``C_L zeta2`` with ``C_L = [0, C12(q2*) qd1]^T``). Shape ``(2, 2)``.
-    """
-
-    def __init__(self, *, l1: float, l2: float, q2_star: float, g: float, gamma: float,
-                 projection: Projection):
-        self.l1, self.l2, self.q2s, self.g = l1, l2, q2_star, g
-        self.n_params = 2
-        self.groups = (ParameterGroup("masses", slice(0, 2), gamma, projection),)
-
-    def regressor(
-        self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray
-    ) -> np.ndarray:
-        l1, l2, c2, s2, g = self.l1, self.l2, np.cos(self.q2s), np.sin(self.q2s), self.g
-        a, v, z1, z2 = q1[0], qd1[0], zeta1[0], zeta2[0]
-        c1, c12 = np.cos(a), np.cos(a + self.q2s)
-        return np.array([
-            [l1**2 * z1 + l1 * g * c1,
-             (l1**2 + l2**2 + 2 * l1 * l2 * c2) * z1 + l1 * g * c1 + l2 * g * c12],
-            [0.0, (l2**2 + l1 * l2 * c2) * z1 + l1 * l2 * s2 * v * z2 + l2 * g * c12],
-        ])
-
-
-class DiagonalInertiaRegressor:
-    """Regressor of a plant whose reduced dynamics are ``diag(Theta) zdd`` (Example 2).
-
-    For the wheel ``R^T H = diag(m + I_theta, I_phi) zeta1`` (``R^T C_R = 0``, ``G = 0``), so
-    ``Y = diag(zeta1)`` and ``Theta = [m + I_theta, I_phi]``. Shape ``(kappa, kappa)``.
-    """
-
-    def __init__(self, *, n_free: int, gamma: float, projection: Projection):
-        self.n_params = n_free
-        self.groups = (ParameterGroup("inertia", slice(0, n_free), gamma, projection),)
-
-    def regressor(
-        self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray
-    ) -> np.ndarray:
-        return np.diag(zeta1)

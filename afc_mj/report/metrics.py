@@ -1,20 +1,21 @@
 """The metrics table: one row per run, columns documented in README.md ("Metrics table").
 
 All errors are taken on the free coordinates (``q1`` for Example 1, ``theta``/``phi`` for
-Example 2); "last" means the final disturbance period, ``t >= T - 2 pi``.
+Example 2); "last" means the task's evaluation window at the end of the run (default: the
+last disturbance period). Everything is read from the recording and its metadata.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .simulate import Recording
-
-LAST_PERIOD = 2 * np.pi  # s, the period of the square-wave disturbances
+from ..files import write_text
+from ..run.recording import Recording
 
 
 def _rms(x: np.ndarray) -> float:
@@ -34,15 +35,16 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
     """Metrics of one recording (see the README for every column)."""
     meta = rec.metadata
     t = rec["t"]
-    last = t >= t[-1] + meta["control_dt"] - LAST_PERIOD
+    last = t >= t[-1] + meta["control_dt"] - meta["window"]
     row: dict[str, float | str] = {
-        "example": meta.get("example", ""),
-        "case": meta.get("case", {}).get("name", ""),
-        "law": meta.get("case", {}).get("law", ""),
+        "example": meta.get("example", meta["plant"]["name"]),
+        "case": meta.get("case", meta["controller_class"]),
+        "law": meta.get("law", ""),
         "rules": int(meta.get("rule_count", 0)),
+        "status": meta["status"],
     }
     err = rec["q_free"] - rec["q_ref"]
-    for j, name in enumerate(meta["free_coordinates"]):
+    for j, name in enumerate(rec.free_names):
         row[f"rms_err_{name}"] = _rms(err[:, j])
         row[f"max_err_{name}"] = _max_abs(err[:, j])
         row[f"rms_err_{name}_last"] = _rms(err[last, j])
@@ -62,7 +64,7 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
         row["peak_lambda"] = _max_abs(per_contact_norm(rec["lambda"]))
     if "projection_active" in rec.arrays:
         active = rec["projection_active"]
-        for j, g in enumerate(meta["parameter_groups"]):
+        for j, g in enumerate(meta["arrays"]["projection_active"]["labels"]):
             row[f"proj_{g}"] = float(np.mean(active[:, j]))
     return row
 
@@ -81,17 +83,17 @@ def _fmt(v) -> str:
 
 
 def write_table(rows: Sequence[dict], stem: str | Path) -> tuple[Path, Path]:
-    """Write ``stem.csv`` and ``stem.md``; a column a row lacks is left empty."""
+    """Write ``stem.csv`` and ``stem.md`` (atomically); a column a row lacks is left empty."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
     cols = _columns(rows)
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
-    with open(csv_path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([_fmt(r.get(c, "")) for c in cols])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_fmt(r.get(c, "")) for c in cols])
+    write_text(csv_path, buf.getvalue())
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(_fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
-    md_path.write_text("\n".join(lines) + "\n")
+    write_text(md_path, "\n".join(lines) + "\n")
     return csv_path, md_path

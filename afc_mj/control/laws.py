@@ -1,16 +1,17 @@
 """Tracking controllers of the paper, as small classes with explicit state.
 
-Every controller is called once per control period as ``tau = ctrl.control(t, q, qd, lam)``
-with plain arrays: ``q, qd`` the plant's generalized coordinates and velocities (shape
-``(n,)``, paper order), ``lam`` the latest measured constraint multiplier (shape ``(m,)``,
-paper units; ignored by the nonholonomic laws). Controllers never see MuJoCo objects.
+Every controller follows :class:`afc_mj.protocols.Controller`: ``reset()``, then once per
+control period ``tau = ctrl.control(obs)`` with an :class:`afc_mj.protocols.Observation`
+(``q, qd`` shape ``(n,)``, ``lam`` shape ``(m,)``, the task's reference of the free
+coordinates, and the geometry ``J``, ``L`` the plant supplies). Controllers never see
+MuJoCo objects.
 
 * :class:`HolonomicController`: Theorem 3.1, eq. (23),
   ``tau = Y1 theta1 - k0 E xbar2 - J^T lambda_c`` with the projection-modified update
   ``thetadot = Proj[-gamma Y1^T L xbar2]`` ((22), (35) or per-block (54)-(56)). With an
-  approximator of :mod:`afc_mj.approximator` it is the adaptive fuzzy law (Cases 1-3) or the
-  regressor law of Remark 3.5 (Case 5); with ``approximator=None`` it is the robust part
-  alone (Case 4).
+  approximator of :mod:`afc_mj.control.approximator` it is the adaptive fuzzy law (Cases
+  1-3), with a regressor of :mod:`afc_mj.control.regressors` the law of Remark 3.5 (Case 5);
+  with ``approximator=None`` the robust part alone (Case 4).
 * :class:`NonholonomicController`: Corollary 4.1, eqs. (47)-(48),
   ``tau = (R^T B)^{-1} (Y2 theta2 - k0 xbar2)``, ``thetadot = Proj[-gamma Y2^T xbar2]``.
 
@@ -21,47 +22,43 @@ signals of Sec. V, ``zeta1 = qdd1_d - p (qd1 - qd1_d)``, ``zeta2 = qd1_d - p xba
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
+from ..protocols import DiagnosticField, Observation
+from ..specs.controller import Gains
 from .approximator import Approximator
 from .force import ForceFeedback
 from .projection import euler_step
-from .signals import Reference
-
-
-@dataclass(frozen=True)
-class Gains:
-    """Robust-part gains: ``p`` (1/s) of (16) and ``k0`` of (23)/(48)."""
-
-    p: float
-    k0: float
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.p) and self.p > 0):
-            raise ValueError(f"gain p must be > 0, got {self.p}")
-        if not (np.isfinite(self.k0) and self.k0 >= 0):
-            raise ValueError(f"gain k0 must be >= 0, got {self.k0}")
 
 
 class _AdaptiveTracking:
-    """Shared state and error signals of both laws."""
+    """Shared state, error signals and diagnostics of both laws."""
 
-    def __init__(self, *, free: Sequence[int], gains: Gains, reference: Reference,
-                 approximator: Approximator | None, dt: float):
+    def __init__(self, *, free: Sequence[int], gains: Gains, approximator: Approximator | None,
+                 dt: float):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"control period dt must be > 0, got {dt}")
+        if not (np.isfinite(gains.p) and gains.p > 0 and np.isfinite(gains.k0) and gains.k0 >= 0):
+            raise ValueError(f"need p > 0 and k0 >= 0, got p = {gains.p}, k0 = {gains.k0}")
         self.free = np.asarray(free, dtype=int)
-        self.gains, self.reference, self.approximator, self.dt = gains, reference, approximator, dt
+        self.gains, self.approximator, self.dt = gains, approximator, dt
         self.groups = approximator.groups if approximator is not None else ()
         n_params = approximator.n_params if approximator is not None else 0
         self.theta = np.zeros(n_params)
         self.projection_active = np.zeros(len(self.groups), dtype=bool)
         self.xbar1 = np.zeros(len(self.free))
         self.xbar2 = np.zeros(len(self.free))
-        self.q_ref = np.zeros(len(self.free))  # q1_d and qd1_d of the last call
-        self.qd_ref = np.zeros(len(self.free))
+        names = tuple(g.name for g in self.groups)
+        self.diagnostics_schema = {
+            "theta_norm_sq": DiagnosticField("weight units^2", names),
+            "projection_active": DiagnosticField("1 if the group's projection acted", names),
+        } if self.groups else {}
+
+    @property
+    def rule_count(self) -> int:
+        """Fuzzy IF-THEN rules of the approximator (0 without a fuzzy one)."""
+        return int(getattr(self.approximator, "rule_count", 0))
 
     def reset(self, theta0: np.ndarray | None = None) -> None:
         """Restore the initial state; ``theta0`` defaults to zero (Sec. VI: ``theta(0) = 0``)."""
@@ -78,15 +75,22 @@ class _AdaptiveTracking:
         """``||theta_g||^2`` per parameter group, shape ``(len(groups),)``."""
         return np.array([float(self.theta[g.index] @ self.theta[g.index]) for g in self.groups])
 
-    def _errors(self, t: float, q: np.ndarray, qd: np.ndarray):
-        q_d, qd_d, qdd_d = self.reference(t)
-        q1, qd1 = q[self.free], qd[self.free]
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """``theta_norm_sq`` and ``projection_active`` per parameter group (when adaptive)."""
+        if not self.groups:
+            return {}
+        return {"theta_norm_sq": self.group_norms_sq(),
+                "projection_active": self.projection_active.copy()}
+
+    def _errors(self, obs: Observation):
+        q_d, qd_d, qdd_d = obs.q_ref, obs.qd_ref, obs.qdd_ref
+        q1, qd1 = obs.q[self.free], obs.qd[self.free]
         p = self.gains.p
         xbar1 = q1 - q_d
         xbar2 = qd1 - qd_d + p * xbar1
         zeta1 = qdd_d - p * (qd1 - qd_d)
         zeta2 = qd_d - p * xbar1
-        self.xbar1, self.xbar2, self.q_ref, self.qd_ref = xbar1, xbar2, q_d, qd_d
+        self.xbar1, self.xbar2 = xbar1, xbar2
         return q1, qd1, xbar2, zeta1, zeta2
 
     def _adapt(self, Y: np.ndarray, v: np.ndarray) -> None:
@@ -107,60 +111,57 @@ class HolonomicController(_AdaptiveTracking):
     free:
         Indices of the free coordinates ``q^1`` in ``q`` (length ``kappa = n - m``).
     gains:
-        ``p``, ``k0``.
+        ``p``, ``k0`` (``k_lambda`` lives in ``force``).
     force:
-        The force feedback ``lambda_c`` (:class:`afc_mj.force.ForceFeedback`).
-    reference:
-        ``q1_d(t)`` and derivatives.
-    L, J:
-        ``L(q^1)`` of (8), shape ``(n, kappa)``, and ``J(q)``, shape ``(m, n)``, of the
-        surface the controller assumes (Example 1: ``L = [1, 0]^T``, ``J = [0, -2]``, the
-        nominal circle, also under a perturbed surface).
+        The force feedback ``lambda_c`` (:class:`afc_mj.control.force.ForceFeedback`).
+    n_rows:
+        Number ``m`` of constraint rows (length of ``lambda``).
     approximator:
         ``Y1`` and its parameter groups, or ``None`` for the robust part alone (Case 4).
     dt:
         Control period (s) used to integrate the update law.
+
+    ``tau`` is the generalized force of (23) on ``q``; the holonomic plant applies ``B^-1``
+    (the identity for the bundled arms, whose motors have unit gear).
+
+    ``J`` (m x n) and ``L`` (n x kappa) come with every observation: the plant supplies the
+    current geometry or, with ``geometry = "nominal"``, the initial one (Example 1's
+    ``L = [1, 0]^T``, ``J = [0, -2]``, also under a perturbed surface).
     """
 
-    def __init__(self, *, free: Sequence[int], gains: Gains, force: ForceFeedback,
-                 reference: Reference, L: np.ndarray, J: np.ndarray,
-                 approximator: Approximator | None, dt: float):
-        super().__init__(free=free, gains=gains, reference=reference,
-                         approximator=approximator, dt=dt)
-        self.L = np.asarray(L, dtype=float)
-        self.J = np.atleast_2d(np.asarray(J, dtype=float))
-        n, kappa = self.L.shape
-        if kappa != len(self.free) or self.J.shape[1] != n or self.J.shape[0] + kappa != n:
-            raise ValueError(
-                f"inconsistent geometry: L is {self.L.shape}, J is {self.J.shape}, "
-                f"{len(self.free)} free coordinates"
-            )
+    def __init__(self, *, free: Sequence[int], gains: Gains, force: ForceFeedback, n: int,
+                 n_rows: int, approximator: Approximator | None, dt: float):
+        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt)
+        kappa = len(self.free)
+        if n_rows + kappa != n:
+            raise ValueError(f"inconsistent sizes: {n} coordinates, {n_rows} constraint rows, "
+                             f"{kappa} free coordinates")
+        self.n, self.n_rows = n, n_rows
         self.E = np.zeros((n, kappa))
         self.E[self.free, np.arange(kappa)] = 1.0
         self.force = force
-        self.lambda_c = np.zeros(self.J.shape[0])
+        self.lambda_c = np.zeros(n_rows)
+        self.diagnostics_schema = {**self.diagnostics_schema,
+                                   "lambda_c": DiagnosticField("plant lambda units")}
 
     def reset(self, theta0: np.ndarray | None = None) -> None:
         super().reset(theta0)
-        self.force.reset(self.J.shape[0])
-        self.lambda_c = np.zeros(self.J.shape[0])
+        self.force.reset(self.n_rows)
+        self.lambda_c = np.zeros(self.n_rows)
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, lam: np.ndarray, *,
-                J: np.ndarray | None = None, L: np.ndarray | None = None) -> np.ndarray:
-        """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period.
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Those of the adaptive part, plus the force command ``lambda_c`` of (23)."""
+        return {**super().diagnostics(), "lambda_c": self.lambda_c}
 
-        ``J`` (m x n) and ``L`` (n x kappa) of the current state replace the constructor's
-        constant geometry when given (plants with ``geometry = "measured"``).
-        """
-        J = self.J if J is None else J
-        L = self.L if L is None else L
-        q1, qd1, xbar2, zeta1, zeta2 = self._errors(t, q, qd)
-        self.lambda_c = self.force.command(t, lam)
-        tau = -self.gains.k0 * (self.E @ xbar2) - J.T @ self.lambda_c
+    def control(self, obs: Observation) -> np.ndarray:
+        """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period."""
+        q1, qd1, xbar2, zeta1, zeta2 = self._errors(obs)
+        self.lambda_c = self.force.command(obs.lam, obs.lambda_d)
+        tau = -self.gains.k0 * (self.E @ xbar2) - obs.J.T @ self.lambda_c
         if self.approximator is not None:
             Y = self.approximator.regressor(q1, qd1, zeta1, zeta2)
             tau += Y @ self.theta
-            self._adapt(Y, L @ xbar2)
+            self._adapt(Y, obs.L @ xbar2)
         return tau
 
 
@@ -177,19 +178,17 @@ class NonholonomicController(_AdaptiveTracking):
         ``Y2`` (outputs ``kappa``) and its groups, or ``None`` for the PD part alone.
     """
 
-    def __init__(self, *, free: Sequence[int], gains: Gains, reference: Reference,
-                 approximator: Approximator | None, dt: float,
-                 RtB_inv: np.ndarray | None = None):
-        super().__init__(free=free, gains=gains, reference=reference,
-                         approximator=approximator, dt=dt)
+    def __init__(self, *, free: Sequence[int], gains: Gains, approximator: Approximator | None,
+                 dt: float, RtB_inv: np.ndarray | None = None):
+        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt)
         kappa = len(self.free)
         self.RtB_inv = np.eye(kappa) if RtB_inv is None else np.asarray(RtB_inv, dtype=float)
         if self.RtB_inv.shape != (kappa, kappa):
             raise ValueError(f"(R^T B)^-1 must be {kappa}x{kappa}, got {self.RtB_inv.shape}")
 
-    def control(self, t: float, q: np.ndarray, qd: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    def control(self, obs: Observation) -> np.ndarray:
         """Torque ``tau`` of (48), shape ``(kappa,)``; then advances ``theta`` by one period."""
-        q1, qd1, xbar2, zeta1, zeta2 = self._errors(t, q, qd)
+        q1, qd1, xbar2, zeta1, zeta2 = self._errors(obs)
         u = -self.gains.k0 * xbar2
         if self.approximator is not None:
             Y = self.approximator.regressor(q1, qd1, zeta1, zeta2)

@@ -5,18 +5,15 @@ free coordinates ``z = [theta, phi]``. MuJoCo has no velocity-level equality con
 the rolling constraints ``xd = thetad cos phi``, ``yd = thetad sin phi`` (r = 1) come from
 Coulomb friction at a single sphere-plane contact, and ``lambda = [lambda1, lambda2]`` of
 Example 2 is the tangential contact force on the wheel in world x and y (N). Closed forms
-of the paper are :class:`WheelParameters` methods (test oracle).
+of the paper are :class:`WheelParameters` methods (test oracle); the plant is the generic
+:class:`afc_mj.physics.rolling.NonholonomicPlant` of ``models/wheel.toml``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-
-from .constrained import NonholonomicPlant
-from .description import PlantDescription, load_description
-from .plant import model_path
 
 
 @dataclass(frozen=True)
@@ -56,25 +53,3 @@ class WheelParameters:
             self.m * (zdd[0] * c - th_d * ph_d * s) - d[0],
             self.m * (zdd[0] * s + th_d * ph_d * c) - d[1],
         ])
-
-
-class WheelPlant(NonholonomicPlant):
-    """The MuJoCo wheel of Example 2: ``models/wheel.xml`` + ``models/wheel.toml``.
-
-    A :class:`afc_mj.constrained.NonholonomicPlant` (``multiplier`` = ``[lambda1, lambda2]``
-    in N, the friction force on the wheel over the last period; readings: normal force, slip
-    velocity at the contact, ``|lambda| / (mu N)``) that names the wheel's geoms.
-    """
-
-    def __init__(self, model=None, *, control_dt: float | None = None,
-                 description: PlantDescription | None = None):
-        desc = description or load_description(model_path("wheel.toml"))
-        if control_dt is not None:
-            desc = replace(desc, control_dt=control_dt)
-        super().__init__(desc, model)
-        self.params = WheelParameters()
-        self.wheel_geom, self.ground_geom = self.pairs[0]
-
-    def contact_force(self) -> tuple[np.ndarray, float]:
-        """``(lambda (2,), normal force)`` on the wheel over the last period (N)."""
-        return self.multiplier, float(self._cache["normal_force"][0])

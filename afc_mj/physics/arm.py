@@ -1,9 +1,8 @@
 """Example 1: two-link arm whose end effector is held on a circle (``models/arm_circle.xml``).
 
 Closed forms of the paper (eqs. (60), (61)) live here as :class:`ArmParameters` methods;
-they serve as the test oracle for the MuJoCo plant and to set up the controllers.
-:class:`ArmCirclePlant` reads the constraint from MuJoCo (through the generic
-:class:`afc_mj.constrained.HolonomicPlant` and ``models/arm_circle.toml``):
+they are the test oracle for the MuJoCo plant. The plant itself is the generic
+:class:`afc_mj.physics.holonomic.HolonomicPlant` of ``models/arm_circle.toml``:
 
 * the tendon equality ``circle`` keeps ``l(q) = |end effector - joint 1|`` at its target
   ``r_t(t) = sqrt(r^2 + dphi(t))``; MuJoCo's row has residual ``l - r_t`` (m), Jacobian
@@ -15,14 +14,10 @@ they serve as the test oracle for the MuJoCo plant and to set up the controllers
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
+import mujoco
 import numpy as np
-
-from .constrained import HolonomicPlant
-from .description import PlantDescription, load_description
-from .plant import model_path
 
 
 @dataclass(frozen=True)
@@ -82,52 +77,27 @@ class ArmParameters:
         return float((M[1, 0] * qdd1 + c12 * qd1**2 + G[1] - tau[1] - d[1]) / J2)
 
 
-class ArmCirclePlant(HolonomicPlant):
-    """The MuJoCo arm of Example 1: ``models/arm_circle.xml`` + ``models/arm_circle.toml``.
+def two_link_constants(plant) -> dict[str, float]:
+    """``l1``, ``l2`` (m), ``q2_star`` (rad) and ``g`` (m/s^2) of a two-link arm, measured
+    from its MJCF for the Case 5 regressor (Remark 3.5).
 
-    A :class:`afc_mj.constrained.HolonomicPlant` (lambda in the paper's units, ``J`` and
-    ``L`` from MuJoCo) that also names the arm's parts: the tendon ``radius`` and the
-    equality ``circle``.
-
-    Parameters
-    ----------
-    surface_perturbation:
-        ``dphi(t)`` of (37) in m^2 (``None``: the description's, a fixed circle by default).
-        The target length moves to ``sqrt(r^2 + dphi)`` before every MuJoCo step, evaluated at
-        the end of that step (the discrete integrator enforces the end-of-step state).
-    control_dt:
-        Control period (s), default the description's 1 ms.
-    description:
-        Another description of the same model (default: the bundled one).
+    ``l1`` is the distance between the two joints' anchors and ``l2`` from the second joint
+    to the last site of the constraint's tendon (the end effector), both at ``qpos0``;
+    ``q2_star`` is the second joint's angle at the plant's keyframe (on the circle);
+    ``g`` is ``|gravity|``.
     """
-
-    def __init__(self, *, surface_perturbation: Callable[[float], float] | None = None,
-                 control_dt: float | None = None, description: PlantDescription | None = None):
-        desc = description or load_description(model_path("arm_circle.toml"))
-        if control_dt is not None:
-            desc = replace(desc, control_dt=control_dt)
-        super().__init__(desc, surface_perturbation=surface_perturbation)
-        self.eq_id = self.eq_ids[0]
-        self.tendon_id = int(self.model.eq_obj1id[self.eq_id])
-
-    @property
-    def length(self) -> float:
-        """End-effector distance ``l(q)`` (m) at the state of the last constraint evaluation."""
-        return float(self.data.ten_length[self.tendon_id])
-
-    def target_length(self, t: float) -> float:
-        """Target end-effector distance ``sqrt(r^2 + dphi(t))`` (m)."""
-        return self.target(t)
-
-    @property
-    def force_newton(self) -> float:
-        """Constraint force along the tendon over the last period, ``efc_force`` (N)."""
-        return float(self.readings(self.time)["lambda_newton"][0])
-
-    def violation(self, t: float) -> float:
-        """``l - r_t(t)`` (m) for the state at the start of the last step, taken at time ``t``."""
-        return self.length - self.target(t)
-
-    def phi(self, t: float) -> float:
-        """The paper's residual ``phi(q) = l^2 - r^2 - dphi(t)`` (m^2), same state as :meth:`violation`."""
-        return self.length**2 - self.target(t) ** 2
+    m = plant.model
+    if plant.n != 2:
+        raise ValueError(f"the two_link_arm regressor needs a 2-joint plant, {plant.spec.name!r} "
+                         f"has {plant.n}")
+    d = mujoco.MjData(m)
+    mujoco.mj_fwdPosition(m, d)
+    a1, a2 = d.xanchor[plant.joint_ids[0]], d.xanchor[plant.joint_ids[1]]
+    tendon = int(m.eq_obj1id[plant.eq_ids[0]])
+    last = int(m.tendon_adr[tendon] + m.tendon_num[tendon] - 1)
+    end = d.site_xpos[int(m.wrap_objid[last])]
+    l1, l2 = float(np.linalg.norm(a2 - a1)), float(np.linalg.norm(end - a2))
+    if plant.keyframe is not None:
+        mujoco.mj_resetDataKeyframe(m, d, plant.keyframe)
+    q2 = float(d.qpos[plant.qadr[1]])
+    return {"l1": l1, "l2": l2, "q2_star": q2, "g": float(np.linalg.norm(m.opt.gravity))}

@@ -1,0 +1,163 @@
+"""Built-in controllers from specs: :func:`build_controller` (plant, task, controller spec).
+
+* ``fuzzy``: the adaptive fuzzy law, Theorem 3.1 (23) for holonomic plants, Corollary 4.1
+  (47)-(48) for nonholonomic ones, with the partitioned approximator of Sec. V over the
+  controller spec's fuzzy partition (defaults from the task's reference, Remark 6.1).
+* ``pd``: the same robust part with the approximator off (Case 4).
+* ``regressor``: the classical regressor-adaptive law (Remark 3.5), for plants whose spec
+  names a built-in regressor (``plant.regressor``, see :data:`REGRESSORS`); its constants
+  are measured from the plant's MJCF, not taken from the paper.
+
+A factory of the same shape, ``factory(plant, task_spec, controller_spec) -> Controller``,
+is how users plug in their own laws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..specs.controller import ControllerSpec, SetsSpec
+from ..specs.errors import SpecError, spec_error
+from ..specs.plant import PlantSpec
+from ..specs.task import TaskSpec
+from .approximator import BlockSpec, PartitionedFuzzyApproximator
+from .force import ForceFeedback
+from .fuzzy import FuzzyPartition
+from .laws import HolonomicController, NonholonomicController
+from .projection import HardProjection, SmoothProjection
+from .regressors import ArmRegressor, DiagonalInertiaRegressor
+
+
+def _projection(spec: ControllerSpec, bound: float):
+    a = spec.adaptation
+    return SmoothProjection(bound, a.delta) if a.projection == "smooth" else HardProjection(bound)
+
+
+def _need_bound(spec: ControllerSpec, group: str, plant: PlantSpec) -> float:
+    b = spec.adaptation.bound(group)
+    if b is None:
+        raise spec_error(spec.source, "controller.adaptation.bounds", f"the {spec.law} law on "
+                         f"plant {plant.name!r} needs M_theta for group {group!r}")
+    return b
+
+
+def _two_link_arm(plant, spec: ControllerSpec):
+    from ..physics.arm import two_link_constants  # measured from the MJCF at build time
+
+    c = two_link_constants(plant)
+    return ArmRegressor(l1=c["l1"], l2=c["l2"], q2_star=c["q2_star"], g=c["g"],
+                        gamma=spec.adaptation.gamma,
+                        projection=_projection(spec, _need_bound(spec, "masses", plant.spec)))
+
+
+def _diagonal_inertia(plant, spec: ControllerSpec):
+    return DiagonalInertiaRegressor(n_free=plant.info.kappa, gamma=spec.adaptation.gamma,
+                                    projection=_projection(spec, _need_bound(spec, "inertia",
+                                                                             plant.spec)))
+
+
+REGRESSORS: dict[str, Callable] = {
+    # Case 5 of Example 1: Theta = [m1, m2]; l1, l2, q2* and g measured from the MJCF.
+    "two_link_arm": _two_link_arm,
+    # Example 2: R^T H = diag(Theta) zeta1 with Theta = [m + I_theta, I_phi].
+    "diagonal_inertia": _diagonal_inertia,
+}
+
+
+def _sets(spec: SetsSpec, default_range: tuple[float, float], default_count: int,
+          gaussian_scale: float) -> FuzzyPartition:
+    if spec.memberships:
+        return FuzzyPartition(spec.memberships)
+    lo, hi = spec.range if spec.range is not None else default_range
+    return FuzzyPartition.uniform(lo, hi, spec.count or default_count, gaussian_scale=gaussian_scale)
+
+
+def fuzzy_inputs(plant: PlantSpec, task: TaskSpec, spec: ControllerSpec):
+    """``(position, velocity)`` lists of ``(free index, FuzzyPartition)``, defaults filled in
+    from the task's reference (Remark 6.1): positions over ``offset +- 2 max(a, 0.5)`` with
+    gaussian scale 2, velocities over ``+- max(a omega, 0.5)`` with gaussian scale 1."""
+    ref, part = task.reference, spec.partition
+    pos_spec, vel_spec = dict(part.position), dict(part.velocity)
+    for side, names in (("position", pos_spec), ("velocity", vel_spec)):
+        for name in names:
+            if name not in plant.free:
+                raise spec_error(spec.source, f"controller.partition.{side}.{name}",
+                                 f"{name!r} is not a free coordinate of plant {plant.name!r} "
+                                 f"{list(plant.free)}")
+    listed = bool(pos_spec or vel_spec)
+    position, velocity = [], []
+    for name in (list(pos_spec) if listed else list(plant.free)):
+        j = plant.free.index(name)
+        a, c = abs(ref.amplitude[j]), ref.offset[j]
+        position.append((j, _sets(pos_spec.get(name, SetsSpec()),
+                                  (c - 2 * max(a, 0.5), c + 2 * max(a, 0.5)),
+                                  part.default_position_count, 2.0)))
+    for name in (list(vel_spec) if listed else list(plant.free)):
+        j = plant.free.index(name)
+        v = max(abs(ref.amplitude[j] * ref.omega[j]), 0.5)
+        velocity.append((j, _sets(vel_spec.get(name, SetsSpec()), (-v, v),
+                                  part.default_velocity_count, 1.0)))
+    return position, velocity
+
+
+def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
+    """``Y`` and its parameter groups for ``spec.law`` on ``plant``, or None for ``pd``."""
+    pspec: PlantSpec = plant.spec
+    if spec.law == "pd":
+        return None
+    if spec.law == "regressor":
+        if pspec.regressor is None:
+            raise spec_error(pspec.source, "plant.regressor", f"plant {pspec.name!r} supplies no "
+                             "regressor, so the 'regressor' controller is not available")
+        if pspec.regressor not in REGRESSORS:
+            raise spec_error(pspec.source, "plant.regressor", f"unknown regressor "
+                             f"{pspec.regressor!r}; known: {', '.join(REGRESSORS)}")
+        return REGRESSORS[pspec.regressor](plant, spec)
+    holonomic = pspec.kind == "holonomic"
+    suffix = "L" if holonomic else "R"
+    a = spec.adaptation
+    letters = ("M", "C", "G") if holonomic else ("M", "C") + (("G",) if a.bound("GR") else ())
+    position, velocity = fuzzy_inputs(pspec, task, spec)
+    joint = None
+    if a.bound("Theta") is not None:
+        joint = BlockSpec(a.gamma, _projection(spec, a.bound("Theta")))
+        blocks = {b: joint for b in letters}
+    else:
+        blocks = {b: BlockSpec(a.gamma, _projection(spec, _need_bound(spec, b + suffix, pspec)))
+                  for b in letters}
+    try:
+        return PartitionedFuzzyApproximator(
+            n_out=len(pspec.joints) if holonomic else len(pspec.free), n_free=len(pspec.free),
+            position_sets=position, velocity_sets=velocity, blocks=blocks, joint=joint,
+            suffix=suffix)
+    except ValueError as err:
+        raise spec_error(spec.source, "controller.partition", str(err)) from None
+
+
+def available_laws(plant: PlantSpec) -> list[str]:
+    """Built-in laws that can run on ``plant`` (``regressor`` only where it supplies one)."""
+    return [law for law in ("fuzzy", "pd", "regressor") if law != "regressor" or plant.regressor]
+
+
+def build_controller(plant, task: TaskSpec, spec: ControllerSpec):
+    """The reference (numpy) controller of ``spec`` for a built ``plant`` and ``task``.
+
+    ``plant`` is a built plant (:func:`afc_mj.physics.build.build_plant`): its ``info``
+    gives the sizes, ``free_index``, the control period and ``B``.
+    """
+    info = plant.info
+    approximator = make_approximator(plant, task, spec)
+    if plant.spec.kind == "holonomic":
+        force = ForceFeedback(spec.gains.k_lambda, mode=spec.force_mode)
+        return HolonomicController(free=info.free_index, gains=spec.gains, force=force, n=info.n,
+                                   n_rows=info.n_lambda, approximator=approximator,
+                                   dt=info.control_dt)
+    RtB = info.B[list(info.free_index)]
+    try:
+        RtB_inv = np.linalg.inv(RtB)
+    except np.linalg.LinAlgError:
+        raise SpecError(f"{plant.spec.source}: plant.actuators: R^T B is singular") from None
+    return NonholonomicController(free=info.free_index, gains=spec.gains,
+                                  approximator=approximator, dt=info.control_dt, RtB_inv=RtB_inv)

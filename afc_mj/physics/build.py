@@ -1,0 +1,22 @@
+"""Build a plant from its spec, with the load-time checks of ``docs/plants.md``."""
+
+from __future__ import annotations
+
+import mujoco
+
+from ..specs.plant import PlantSpec
+from .holonomic import HolonomicPlant
+from .rolling import NonholonomicPlant
+
+
+def build_plant(spec: PlantSpec, *, model: mujoco.MjModel | None = None, check: bool = True):
+    """The plant of ``spec`` (:class:`HolonomicPlant` or :class:`NonholonomicPlant`).
+
+    ``check`` verifies that the keyframe lies on the constraint (holonomic) or rolls without
+    slipping (nonholonomic); failures raise :class:`afc_mj.specs.SpecError`.
+    """
+    cls = HolonomicPlant if spec.kind == "holonomic" else NonholonomicPlant
+    plant = cls(spec, model)
+    if check:
+        plant.check_keyframe()
+    return plant

@@ -1,0 +1,303 @@
+"""Holonomic plants (Sec. II-B, Case 1): named MJCF equality constraints carry lambda.
+
+``J`` comes from the equalities' rows of ``efc_J`` (scaled to the spec's units), ``L`` from
+the free/dependent partition (:func:`afc_mj.physics.geometry.holonomic_L`, (8)), lambda
+from ``efc_force``. A task's moving surface ``dphi(t)`` (37) moves the first equality's
+target before every MuJoCo step; the task's initial free coordinates are completed on the
+(moving) surface at reset.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..protocols import DiagnosticField, Fault
+from ..specs.errors import SpecError
+from ..specs.plant import PlantSpec
+from ..tasks import Task
+from .geometry import GeometryError, efc_jacobian, holonomic_L
+from .mjplant import MjPlant, _id
+
+_EQ_ROWS = {
+    int(mujoco.mjtEq.mjEQ_CONNECT): 3,
+    int(mujoco.mjtEq.mjEQ_WELD): 6,
+    int(mujoco.mjtEq.mjEQ_JOINT): 1,
+    int(mujoco.mjtEq.mjEQ_TENDON): 1,
+}
+_ONE_OBJECT = (int(mujoco.mjtEq.mjEQ_TENDON), int(mujoco.mjtEq.mjEQ_JOINT))
+MANIFOLD_TOL = 1e-6  # max |residual| of the initial state (m or rad), and of J qd (m/s)
+
+
+class HolonomicPlant(MjPlant):
+    """A plant whose named equality constraints carry lambda.
+
+    ``multiplier`` (shape ``(n_rows,)``, the spec's units) is the equality force over the
+    last control period. Observations carry ``J`` ``(n_rows, n)`` and ``L`` ``(n, kappa)``:
+    of the current state (``geometry = "measured"``) or of the initial state
+    (``"nominal"``). ``tau`` is the generalized force on ``q``; the plant applies ``B^-1``.
+    """
+
+    def __init__(self, spec: PlantSpec, model: mujoco.MjModel | None = None):
+        super().__init__(spec, model)
+        h = spec.holonomic
+        m = self.model
+        self.lambda_unit = "N (efc_force)" if h.units == "mujoco" else "paper units (phi = l^2 - r^2)"
+        self.eq_ids = [_id(spec, m, mujoco.mjtObj.mjOBJ_EQUALITY, e, "plant.constraint.equalities",
+                           "equality") for e in h.equalities]
+        for name, e in zip(h.equalities, self.eq_ids, strict=True):
+            etype = int(m.eq_type[e])
+            if etype not in _EQ_ROWS:
+                raise self._fail("plant.constraint.equalities", f"equality {name!r} has an "
+                                 "unsupported type (connect, weld, joint or tendon)")
+            if not m.eq_active0[e]:
+                raise self._fail("plant.constraint.equalities", f"equality {name!r} is inactive")
+            if h.units == "length_squared" and (etype not in _ONE_OBJECT or m.eq_obj2id[e] >= 0):
+                raise self._fail("plant.constraint.units", f"'length_squared' needs one-object "
+                                 f"tendon or joint equalities; {name!r} is not one")
+        self.n_rows = sum(_EQ_ROWS[int(m.eq_type[e])] for e in self.eq_ids)
+        if self.n_rows + len(self.free) != self.n:
+            raise self._fail("plant.free", f"{self.n} coordinates with {self.n_rows} constraint "
+                             f"rows leave {self.n - self.n_rows} free, but {len(self.free)} are named")
+        if np.linalg.matrix_rank(self.B) < self.n:
+            raise self._fail("plant.actuators", "the actuators do not span every coordinate "
+                             "(Theorem 3.1 needs B invertible)")
+        self.B_inv = np.linalg.inv(self.B)
+        self._B_is_identity = bool(np.array_equal(self.B, np.eye(self.n)))
+        self._value_adr = [self._value_source(e) for e in self.eq_ids]
+        if h.targets is not None:  # the spec's targets replace the MJCF's polycoef[0]
+            for k, e in enumerate(self.eq_ids):
+                if self._value_adr[k] is None:
+                    raise self._fail("plant.constraint.targets", "targets need one-object tendon "
+                                     "or joint equalities")
+                m.eq_data[e, 0] = h.targets[k] - self._value_adr[k][2]
+        self._target0 = [None if v is None else v[2] + float(m.eq_data[e, 0])
+                         for v, e in zip(self._value_adr, self.eq_ids, strict=True)]
+        self._rows = np.zeros(0, dtype=int)
+        self._cache: dict[str, np.ndarray] = {}
+        self._measured = False
+        self._J = self._L = None
+        u = "m^2" if h.units == "length_squared" else "m or rad"
+        self.reading_schema = {
+            "lambda_newton": DiagnosticField("N (efc_force)", h.equalities),
+            "violation": DiagnosticField("m or rad (value - target)", h.equalities),
+            "phi": DiagnosticField(u, h.equalities),
+            "jqd": DiagnosticField(f"{u}/s", h.equalities),
+        }
+        self.info = self._info(self.n_rows, tuple(f"{e}[{i}]" if _EQ_ROWS[int(m.eq_type[k])] > 1
+                                                  else e for e, k in zip(h.equalities, self.eq_ids,
+                                                                         strict=True)
+                                                  for i in range(_EQ_ROWS[int(m.eq_type[k])])))
+
+    def _fail(self, field: str, problem: str) -> SpecError:
+        return SpecError(f"{self.spec.source}: {field}: {problem}")
+
+    # --- constraint values (one-object tendon/joint equalities) ------------------------------
+
+    def _value_source(self, e: int):
+        t = int(self.model.eq_type[e])
+        obj = int(self.model.eq_obj1id[e])
+        if t == int(mujoco.mjtEq.mjEQ_TENDON):
+            return ("tendon", obj, float(self.model.tendon_length0[obj]))
+        if t == int(mujoco.mjtEq.mjEQ_JOINT):
+            adr = int(self.model.jnt_qposadr[obj])
+            return ("joint", adr, float(self.model.qpos0[adr]))
+        return None
+
+    def _value(self, k: int) -> float:
+        kind, obj, _ = self._value_adr[k]
+        return float(self.data.ten_length[obj] if kind == "tendon" else self.data.qpos[obj])
+
+    def _moving(self) -> bool:
+        return self.task is not None and self.task.surface_moves
+
+    def target(self, t: float, k: int = 0) -> float:
+        """Target value of one-row equality ``k`` at ``t`` (moved by the task's ``dphi(t)``)."""
+        base = self._target0[k]
+        dphi = self.task.surface(t)[0] if (k == 0 and self._moving()) else 0.0
+        if self.spec.holonomic.units == "length_squared":
+            return float(np.sqrt(base**2 + dphi))
+        return base + dphi
+
+    def _target_rate(self, t: float) -> np.ndarray:
+        """``d target / dt`` per row (MuJoCo's units): the surface's rate on the first row."""
+        rate = np.zeros(self.n_rows)
+        if self._moving():
+            dphi_dot = self.task.surface(t)[1]
+            rate[0] = (dphi_dot / (2 * self.target(t)) if self.spec.holonomic.units ==
+                       "length_squared" else dphi_dot)
+        return rate
+
+    def before_substep(self, t_next: float) -> None:
+        if self._moving():
+            self.model.eq_data[self.eq_ids[0], 0] = self.target(t_next) - self._value_adr[0][2]
+
+    # --- initial state --------------------------------------------------------------------------
+
+    def _initial_state(self, task: Task) -> None:
+        if task.surface_moves:
+            if self.n_rows != 1 or self._value_adr[0] is None:
+                raise SpecError(f"{task.spec.source}: task.surface: only a one-row tendon or "
+                                f"joint equality can be perturbed; plant {self.spec.name!r} has "
+                                f"{self.n_rows} rows")
+            self.model.eq_data[self.eq_ids[0], 0] = self.target(0.0) - self._value_adr[0][2]
+        elif self._value_adr[0] is not None:
+            self.model.eq_data[self.eq_ids[0], 0] = self._target0[0] - self._value_adr[0][2]
+        super()._initial_state(task)
+        init = task.spec.initial
+        if self.spec.holonomic.project_initial or init.q is not None:
+            self._project(task.spec.source if init.q is not None else self.spec.source,
+                          "task.initial.q" if init.q is not None else "plant.keyframe")
+        if init.qd is not None or init.q is not None or task.surface_moves:
+            self._complete_velocity()
+
+    def _project(self, source: str, field: str, iterations: int = 50) -> None:
+        """Solve ``phi(q) = 0`` for the dependent coordinates (Newton), free ones fixed."""
+        m, d = self.model, self.data
+        dep = np.setdiff1d(np.arange(self.n), self.free)
+        for _ in range(iterations):
+            mujoco.mj_fwdPosition(m, d)
+            self._find_rows()
+            r = d.efc_pos[self._rows]
+            if np.abs(r).max() < 1e-13:
+                return
+            J = efc_jacobian(m, d, self._rows)[:, self.vadr]
+            try:
+                step = np.linalg.solve(J[:, dep], r)
+            except np.linalg.LinAlgError:
+                raise SpecError(f"{source}: {field}: cannot put the initial state on the "
+                                "constraint: J2 is singular there") from None
+            d.qpos[self.qadr[dep]] -= step
+        raise SpecError(f"{source}: {field}: cannot put the initial state on the constraint "
+                        f"(|residual| = {np.abs(r).max():.3g} after {iterations} Newton steps): is "
+                        "the constraint reachable from these free coordinates?")
+
+    def _complete_velocity(self) -> None:
+        """Dependent velocities with ``efc_J qd = d target/dt`` at ``t = 0`` (manifold (5))."""
+        m, d = self.model, self.data
+        mujoco.mj_fwdPosition(m, d)
+        self._find_rows()
+        J = efc_jacobian(m, d, self._rows)[:, self.vadr]
+        dep = np.setdiff1d(np.arange(self.n), self.free)
+        qd = d.qvel[self.vadr]
+        rhs = self._target_rate(0.0) - J[:, self.free] @ qd[self.free]
+        d.qvel[self.vadr[dep]] = np.linalg.solve(J[:, dep], rhs)
+
+    def check_keyframe(self) -> None:
+        """Raise :class:`SpecError` unless the keyframe lies on the constraint manifold (5)."""
+        self._reset_data()
+        if self.spec.holonomic.project_initial:
+            self._project(self.spec.source, "plant.keyframe")
+            self._complete_velocity()
+        mujoco.mj_forward(self.model, self.data)
+        self._find_rows()
+        res = np.abs(self.data.efc_pos[self._rows]).max()
+        vel = np.abs(self.data.efc_vel[self._rows]).max()
+        if res > MANIFOLD_TOL:
+            raise self._fail("plant.keyframe", f"the initial state is off the constraint: "
+                             f"|residual| = {res:.3g} > {MANIFOLD_TOL:g} (fix the keyframe, or set "
+                             "plant.constraint.project_initial = true to solve the dependent "
+                             "coordinates)")
+        if vel > MANIFOLD_TOL:
+            raise self._fail("plant.keyframe", f"the initial velocity violates the constraint: "
+                             f"|J qd| = {vel:.3g} > {MANIFOLD_TOL:g}")
+        self._refresh_geometry(0.0)
+
+    def _after_reset(self) -> None:
+        self._find_rows()
+        self._measured = False
+        self._fault = self._refresh_geometry(0.0)
+        if self._fault is not None:
+            raise SpecError(f"{self.spec.source}: plant.free: {self._fault.detail} at the initial "
+                            "state")
+        self._J0, self._L0 = self._J.copy(), self._L.copy()
+
+    # --- constraint rows and geometry ---------------------------------------------------------
+
+    def _find_rows(self) -> None:
+        d = self.data
+        rows = []
+        for name, e in zip(self.spec.holonomic.equalities, self.eq_ids, strict=True):
+            r = np.flatnonzero((d.efc_type == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY))
+                               & (d.efc_id == e))
+            if r.size != _EQ_ROWS[int(self.model.eq_type[e])]:
+                raise self._fail("plant.constraint.equalities", f"equality {name!r} produced "
+                                 f"{r.size} constraint rows")
+            rows.extend(r.tolist())
+        self._rows = np.asarray(rows, dtype=int)
+        self._row_eq = self.data.efc_id[self._rows].copy()
+
+    def _scale(self) -> np.ndarray:
+        """Per-row factor ``s``: ``J = s efc_J``, ``lambda = efc_force / s``."""
+        if self.spec.holonomic.units == "mujoco":
+            return np.ones(self.n_rows)
+        return np.array([2.0 * self._value(k) for k in range(len(self.eq_ids))])
+
+    def _refresh_geometry(self, t: float) -> Fault | None:
+        """``J`` and ``L`` at the current state (position stage only)."""
+        mujoco.mj_fwdPosition(self.model, self.data)
+        self._find_rows()
+        Jmj = efc_jacobian(self.model, self.data, self._rows)[:, self.vadr]
+        self._J = self._scale()[:, None] * Jmj
+        try:
+            self._L = holonomic_L(self._J, self.free)
+        except GeometryError as err:
+            return Fault(t, "singular_partition", str(err))
+        return None
+
+    def _rows_valid(self) -> bool:
+        d = self.data
+        rows = self._rows
+        return (rows.size > 0 and rows[-1] < d.nefc
+                and bool(np.all(d.efc_type[rows] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)))
+                and bool(np.all(d.efc_id[rows] == self._row_eq)))
+
+    # --- stepping ------------------------------------------------------------------------------
+
+    def _apply(self, tau: np.ndarray, d: np.ndarray) -> None:
+        super()._apply(tau if self._B_is_identity else self.B_inv @ tau, d)
+
+    def _measure(self) -> None:
+        dd = self.data
+        if not self._rows_valid():  # rows of the state at the start of the last MuJoCo step
+            self._find_rows()
+        s = self._scale()
+        force = dd.efc_force[self._rows].copy()
+        t = self.time - self.control_dt
+        self._cache = {"lambda_newton": force, "lambda": force / s,
+                       "jqd": s * dd.efc_vel[self._rows]}
+        h = self.spec.holonomic
+        if self._moving() or h.units == "length_squared":
+            vals = np.array([self._value(k) for k in range(len(self.eq_ids))])
+            targets = np.array([self.target(t, k) for k in range(len(self.eq_ids))])
+            self._cache["violation"] = vals - targets
+            self._cache["phi"] = vals**2 - targets**2 if h.units == "length_squared" else vals - targets
+        else:
+            self._cache["violation"] = dd.efc_pos[self._rows].copy()
+            self._cache["phi"] = self._cache["violation"]
+        self._measured = True
+        if h.geometry == "measured":
+            self._fault = self._refresh_geometry(self.time)
+
+    @property
+    def multiplier(self) -> np.ndarray:
+        """lambda over the last period (spec's units); NaN before the first step."""
+        return self._cache["lambda"] if self._measured else np.full(self.n_rows, np.nan)
+
+    def readings(self) -> dict[str, np.ndarray]:
+        """Force in N (``lambda_newton``), ``violation`` (m or rad), ``phi`` and ``jqd``
+        (spec's units), for the state at the start of the last step."""
+        return {k: v for k, v in self._cache.items() if k != "lambda"}
+
+    def jacobian(self) -> np.ndarray:
+        """``J(q)`` (n_rows x n) in the spec's units at the current state."""
+        return self._J
+
+    def L(self) -> np.ndarray:
+        """``L(q1)`` (n x kappa) of (8) at the current state."""
+        return self._L
+
+    def geometry(self) -> dict[str, np.ndarray]:
+        if self.spec.holonomic.geometry == "measured":
+            return {"J": self._J, "L": self._L}
+        return {"J": self._J0, "L": self._L0}

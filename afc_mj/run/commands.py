@@ -1,0 +1,126 @@
+"""What ``afc-mj run`` does: the paper's examples, or one plant with a task and controllers.
+
+Output layout::
+
+    out/example1/<case>.npz        one recording per case (afc_mj.run.recording.Recording)
+    out/example1/metrics.{csv,md}  one row per case
+    out/example1/figures/*.png     Fig. 5(a)-(k)
+    out/example2/...               the same for Example 2 (Fig. 7)
+    out/metrics.{csv,md}           combined table (``afc-mj run paper``)
+    out/<plant>/<controller>.npz, metrics.{csv,md}, figures/   (``afc-mj run --plant``)
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from .. import paper
+from ..control.build import available_laws
+from ..physics.mjcf import bundled_plants, resolve_plant_file
+from ..report.metrics import run_metrics, write_table
+from ..specs.controller import LAWS, ControllerSpec
+from ..specs.errors import SpecError
+from ..specs.plant import PlantSpec
+from ..specs.task import TaskSpec
+from ..specs.toml import load_controller, load_file, load_plant, load_task
+from .runs import Reporter, RunSpec, run_all, stderr_report
+
+PAPER = tuple(paper.EXAMPLES)
+
+
+def paper_runs(example: str) -> list[RunSpec]:
+    """The paper's cases of ``example`` as runs on the bundled plants."""
+    plants: dict[str, PlantSpec] = {}
+    runs = []
+    for c in paper.cases(example):
+        if c.plant not in plants:
+            plants[c.plant] = load_plant(bundled_plants()[c.plant])
+        runs.append(RunSpec(plants[c.plant], c.task, c.controller, example, c.name))
+    return runs
+
+
+def run_example(name: str, out: str | Path, *, duration: float | None = None, plots: bool = True,
+                jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+    """Every case of ``name`` (``example1``/``example2``) into ``out/name``; the metrics rows."""
+    from ..report.paper_figures import FIGURES
+
+    runs = paper_runs(name)
+    folder = Path(out) / name
+    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=name)
+    rows = [run_metrics(recs[r.case]) for r in runs]
+    write_table(rows, folder / "metrics")
+    if plots:
+        files = FIGURES[name](recs, folder / "figures")
+        if report:
+            report(f"[{name}] {len(files)} figures in {folder / 'figures'}")
+    return rows
+
+
+def run_paper(out: str | Path, *, duration: float | None = None, plots: bool = True,
+              jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+    """Both examples into ``out``, plus the combined table ``out/metrics.{csv,md}``."""
+    rows: list[dict] = []
+    for name in PAPER:
+        rows += run_example(name, out, duration=duration, plots=plots, jobs=jobs, report=report)
+    write_table(rows, Path(out) / "metrics")
+    return rows
+
+
+def plant_specs(plant: str | Path, task: str | Path | None = None,
+                controller: str | Path | None = None) -> tuple[PlantSpec, TaskSpec, list[ControllerSpec]]:
+    """The plant, its task and the controllers of ``afc-mj run --plant P [--task T]
+    [--controller C]``.
+
+    ``task``: a TOML file with a ``[task]`` table; default: the plant file's own ``[task]``,
+    else the paper's task for the paper's plants (:data:`afc_mj.paper.PLANT_DEFAULTS`).
+    ``controller``: a law name (``fuzzy``, ``pd``, ``regressor``), ``all`` (every law the
+    plant supports), or a TOML file with a ``[controller]`` table. A law name takes its
+    gains from the plant file's ``[controller]`` (or the paper's case).
+    """
+    f = load_file(resolve_plant_file(plant))
+    if f.plant is None:
+        raise SpecError(f"{f.path}: plant: the file has no [plant] table")
+    p = f.plant
+    default_case = paper.case(paper.PLANT_DEFAULTS[p.name]) if p.name in paper.PLANT_DEFAULTS else None
+    if task is not None:
+        t = load_task(task)
+    elif f.task is not None:
+        t = f.task
+    elif default_case is not None:
+        t = default_case.task
+    else:
+        raise SpecError(f"{f.path}: task: the plant file has no [task] table; give --task T.toml")
+    base = f.controller or (default_case.controller if default_case else None)
+    choice = "fuzzy" if controller is None else str(controller)
+    if choice.endswith(".toml") or "/" in choice:
+        return p, t, [load_controller(choice)]
+    if choice != "all" and choice not in LAWS:
+        raise SpecError(f"{choice}: --controller: expected one of {', '.join(LAWS)}, all, or a "
+                        ".toml file with a [controller] table")
+    if base is None:
+        raise SpecError(f"{f.path}: controller: the plant file has no [controller] table; give "
+                        "--controller C.toml")
+    laws = available_laws(p) if choice == "all" else [choice]
+    return p, t, [replace(base, law=law, name="") for law in laws]
+
+
+def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec],
+              out: str | Path, *, duration: float | None = None, plots: bool = True,
+              jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+    """Each controller on ``plant`` under ``task`` into ``out/<plant name>``; the rows."""
+    from ..report.plant_figures import figures
+
+    labels = [c.label for c in controllers]
+    if len(set(labels)) != len(labels):
+        raise SpecError(f"{plant.source}: controller: two controllers share the name "
+                        f"{labels}; give each a name")
+    runs = [RunSpec(plant, task, c, plant.name, c.label) for c in controllers]
+    folder = Path(out) / plant.name
+    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=plant.name)
+    rows = [run_metrics(recs[r.case]) for r in runs]
+    write_table(rows, folder / "metrics")
+    if plots:
+        for r in runs:
+            figures(recs[r.case], r.case, folder / "figures")
+    return rows

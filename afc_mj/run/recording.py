@@ -1,0 +1,140 @@
+"""The typed recording of one run: required arrays, named extras, units and specs in the
+metadata, saved as ``.npz`` (numpy alone loads it).
+
+Row ``k`` holds the state at ``t[k] = k dt``, the torque and disturbance applied over
+``[t[k], t[k] + dt)`` and the constraint force MuJoCo computed for that interval. The
+metadata (JSON) holds the three resolved specs, the MJCF and TOML texts (so a recording is
+self-contained), the seed, the versions and the platform, the evaluation window, and for
+every array its unit and column labels (``metadata["arrays"]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..files import atomic_path
+
+SCHEMA = "afc_mj.recording/1"
+
+# name: (unit, what), for the arrays every recording has.
+REQUIRED = {
+    "t": ("s", "time of the row"),
+    "q": ("rad or m", "generalized coordinates, plant spec's joint order"),
+    "qd": ("rad/s or m/s", "generalized velocities"),
+    "q_ref": ("rad or m", "reference of the free coordinates"),
+    "qd_ref": ("rad/s or m/s", "its derivative"),
+    "tau": ("N m or N", "controller output (actuator order)"),
+    "d": ("N m or N", "disturbance on q"),
+    "lambda": ("plant lambda units", "constraint force over the row's period"),
+    "qpos": ("MuJoCo qpos", "full model state, for replay"),
+    "qvel": ("MuJoCo qvel", "full model velocities"),
+}
+
+
+@dataclass
+class Recording:
+    """Time series of one run: ``arrays[name]`` has shape ``(N, ...)``, one row per step.
+
+    ``rec["q_free"]`` and ``rec["qd_free"]`` are the free columns of ``q``/``qd``.
+    """
+
+    arrays: dict[str, np.ndarray]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name in ("q_free", "qd_free"):
+            return self.arrays[name[:-5]][:, list(self.free_index)]
+        return self.arrays[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.arrays
+
+    @property
+    def free_index(self) -> tuple[int, ...]:
+        p = self.metadata["plant"]
+        return tuple(p["joints"].index(f) for f in p["free"])
+
+    @property
+    def free_names(self) -> tuple[str, ...]:
+        return tuple(self.metadata["plant"]["free"])
+
+    def unit(self, name: str) -> str:
+        return self.metadata["arrays"][name]["unit"]
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (``.npz``) atomically: every array plus ``metadata`` (JSON string).
+
+        The file is written under a temporary name in the same folder and renamed into place,
+        so a crash leaves either the old file or the new one, never half of one. Load with
+        numpy alone: ``z = np.load(path); json.loads(str(z["metadata"]))``.
+        """
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, metadata=np.array(json.dumps(self.metadata, indent=1)), **self.arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Recording:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files if k != "metadata"}
+            metadata = json.loads(str(z["metadata"]))
+        return cls(arrays, metadata)
+
+
+class Recorder:
+    """Preallocated arrays for ``steps`` rows, filled one row at a time."""
+
+    def __init__(self, steps: int):
+        self.steps = steps
+        self.buf: dict[str, np.ndarray] = {}
+
+    def put(self, name: str, k: int, value) -> None:
+        b = self.buf.get(name)
+        if b is None:
+            value = np.asarray(value)
+            b = self.buf[name] = np.empty((self.steps, *value.shape), dtype=value.dtype)
+        b[k] = value
+
+    def arrays(self, rows: int) -> dict[str, np.ndarray]:
+        return {k: v[:rows] for k, v in self.buf.items()}
+
+
+def spec_json(spec) -> dict[str, Any] | None:
+    """A spec as JSON-ready data (paths as strings, tuples as lists)."""
+    if spec is None:
+        return None
+
+    def conv(v):
+        if isinstance(v, Path):
+            return str(v)
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return v
+
+    return {"type": type(spec).__name__, **conv(dataclasses.asdict(spec))}
+
+
+def _text(path) -> str | None:
+    try:
+        return Path(path).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def sources(plant_spec, *specs) -> dict[str, str | None]:
+    """The MJCF text and the text of every spec file (by source name) a run used."""
+    out = {"mjcf": _text(plant_spec.mjcf)}
+    for s in (plant_spec, *specs):
+        if s is not None and s.source not in out and not s.source.startswith("<"):
+            out[s.source] = _text(s.source)
+    return out

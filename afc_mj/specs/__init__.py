@@ -1,0 +1,16 @@
+"""Typed, immutable specs: :class:`PlantSpec` (the MJCF and its parts), :class:`TaskSpec`
+(what to track and what disturbs), :class:`ControllerSpec` (the law and its settings), and
+their TOML loaders."""
+
+from .controller import LAWS, AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
+from .errors import SpecError
+from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
+from .task import DisturbanceSpec, InitialState, ReferenceSpec, SurfaceSpec, TaskSpec
+from .toml import SpecFile, load_controller, load_file, load_plant, load_task
+
+__all__ = [
+    "LAWS", "AdaptationSpec", "ControllerSpec", "DisturbanceSpec", "Gains", "HolonomicConstraint",
+    "InitialState", "PartitionSpec", "PlantSpec", "ReferenceSpec", "RollingConstraint",
+    "SetsSpec", "SpecError", "SpecFile", "SurfaceSpec", "TaskSpec", "load_controller",
+    "load_file", "load_plant", "load_task",
+]

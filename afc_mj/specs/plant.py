@@ -1,0 +1,134 @@
+"""``PlantSpec``: an MJCF model and the names of its parts (joints, actuators, free
+coordinates, the constraint that carries lambda). Nothing about what to track or how.
+
+Checks that need only the spec run here; the checks against the model (names exist, the
+free coordinates parametrize the constraint, the keyframe lies on it) run when the plant is
+built (:func:`afc_mj.physics.build.build_plant`). ``docs/plants.md`` documents every field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from .errors import spec_error
+
+
+@dataclass(frozen=True)
+class HolonomicConstraint:
+    """Equality constraints ``phi(q) = 0`` that carry lambda (Sec. II-C1).
+
+    ``units``: ``"mujoco"`` takes MuJoCo's constraint residual as ``phi`` (``J = efc_J``,
+    ``lambda = efc_force``); ``"length_squared"`` (one-object tendon or joint equalities)
+    takes ``phi = value^2 - target^2`` as in (61) (``J = 2 value efc_J``,
+    ``lambda = efc_force / (2 value)``).
+    ``geometry``: ``"measured"`` supplies ``J(q)``, ``L(q)`` of the current state in every
+    observation; ``"nominal"`` freezes them at the initial state (Example 1's ``L = [1, 0]^T``).
+    ``targets``: target values (tendon length m, joint position rad) replacing the MJCF's
+    ``polycoef[0]`` (an offset from the value at ``qpos0``).
+    ``project_initial``: solve the dependent coordinates onto the constraint at reset.
+    """
+
+    equalities: tuple[str, ...]
+    units: Literal["mujoco", "length_squared"] = "mujoco"
+    geometry: Literal["measured", "nominal"] = "measured"
+    targets: tuple[float, ...] | None = None
+    project_initial: bool = False
+
+
+@dataclass(frozen=True)
+class RollingConstraint:
+    """Rolling contacts: ``(wheel geom, ground geom)`` pairs; lambda is their tangential force."""
+
+    contacts: tuple[tuple[str, str], ...]
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """An MJCF plant with its parts named once.
+
+    ``joints``: the generalized coordinates ``q`` (1-dof joints, in this order); ``free``:
+    the free coordinates (``q^1`` holonomic, ``z`` nonholonomic) by joint name;
+    ``actuators``: receive ``tau`` in this order; ``keyframe``: the initial state (None:
+    ``qpos0``); ``control_dt``: control period (s), an integer multiple of the MJCF timestep;
+    ``regressor``: the built-in regressor (:data:`afc_mj.control.build.REGRESSORS`) that fits
+    this plant, for the ``regressor`` baseline, or None. ``source``: the file it came from.
+    """
+
+    name: str
+    mjcf: Path
+    kind: Literal["holonomic", "nonholonomic"]
+    joints: tuple[str, ...]
+    actuators: tuple[str, ...]
+    free: tuple[str, ...]
+    constraint: HolonomicConstraint | RollingConstraint
+    keyframe: str | None = "initial"
+    control_dt: float = 1e-3
+    regressor: str | None = None
+    source: str = "<python>"
+
+    def __post_init__(self) -> None:
+        _check(self)
+
+    @property
+    def free_index(self) -> tuple[int, ...]:
+        """Positions of the free coordinates in ``q``."""
+        return tuple(self.joints.index(f) for f in self.free)
+
+    @property
+    def holonomic(self) -> HolonomicConstraint | None:
+        return self.constraint if isinstance(self.constraint, HolonomicConstraint) else None
+
+    @property
+    def rolling(self) -> RollingConstraint | None:
+        return self.constraint if isinstance(self.constraint, RollingConstraint) else None
+
+
+def _check(p: PlantSpec) -> None:
+    src = p.source
+    if not p.name or "/" in p.name or "\\" in p.name or p.name in (".", ".."):
+        raise spec_error(src, "plant.name", f"must be a plain name (no path), got {p.name!r}")
+    if p.kind not in ("holonomic", "nonholonomic"):
+        raise spec_error(src, "plant.kind", f"must be 'holonomic' or 'nonholonomic', got {p.kind!r}")
+    if not p.joints or len(set(p.joints)) != len(p.joints):
+        raise spec_error(src, "plant.joints", "name at least one joint, each once")
+    if not p.free or len(set(p.free)) != len(p.free):
+        raise spec_error(src, "plant.free", "name at least one free coordinate, each once")
+    for f in p.free:
+        if f not in p.joints:
+            raise spec_error(src, "plant.free", f"free coordinate {f!r} is not one of plant.joints "
+                             f"{list(p.joints)}")
+    if not p.actuators or len(set(p.actuators)) != len(p.actuators):
+        raise spec_error(src, "plant.actuators", "name at least one actuator, each once")
+    if not (p.control_dt > 0 and p.control_dt < float("inf")):
+        raise spec_error(src, "plant.control_dt", f"must be a positive number of seconds, got "
+                         f"{p.control_dt}")
+    n, k = len(p.joints), len(p.free)
+    if p.kind == "holonomic":
+        c = p.constraint
+        if not isinstance(c, HolonomicConstraint):
+            raise spec_error(src, "plant.constraint", "a holonomic plant names its equality "
+                             "constraints ([plant.constraint] equalities = [...])")
+        if not c.equalities:
+            raise spec_error(src, "plant.constraint.equalities", "name at least one equality")
+        if c.units not in ("mujoco", "length_squared"):
+            raise spec_error(src, "plant.constraint.units", f"must be 'mujoco' or "
+                             f"'length_squared', got {c.units!r}")
+        if c.geometry not in ("measured", "nominal"):
+            raise spec_error(src, "plant.constraint.geometry", f"must be 'measured' or "
+                             f"'nominal', got {c.geometry!r}")
+        if c.targets is not None and len(c.targets) != len(c.equalities):
+            raise spec_error(src, "plant.constraint.targets", f"needs one value per equality "
+                             f"({len(c.equalities)}), got {len(c.targets)}")
+        if len(p.actuators) != n:
+            raise spec_error(src, "plant.actuators", f"Theorem 3.1 needs every joint actuated "
+                             f"(B invertible): {n} joints, {len(p.actuators)} actuators")
+    else:
+        c = p.constraint
+        if not isinstance(c, RollingConstraint) or not c.contacts:
+            raise spec_error(src, "plant.contacts", "a nonholonomic plant names its rolling "
+                             "contacts ([plant.contacts] pairs = [[wheel, ground], ...])")
+        if len(p.actuators) != k:
+            raise spec_error(src, "plant.actuators", f"AN2 needs one actuator per free "
+                             f"coordinate: {k} free, {len(p.actuators)} actuators")

@@ -1,0 +1,156 @@
+"""``TaskSpec``: what to track and what disturbs: the reference of the free coordinates, the
+desired multiplier, the disturbance, a moving constraint surface, the initial state, the
+duration and the evaluation window. Nothing about the plant's parts or the law.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import spec_error
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """``c_d(t) = offset + amplitude sin(omega t + phase)`` per free coordinate (rad or m)."""
+
+    amplitude: tuple[float, ...]
+    omega: tuple[float, ...]
+    phase: tuple[float, ...]
+    offset: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """Square waves on every coordinate (N m or N): ``high`` on the first half of each
+    ``period`` (s), ``low`` on the second."""
+
+    high: tuple[float, ...]
+    low: tuple[float, ...]
+    period: float = 2 * math.pi
+
+
+@dataclass(frozen=True)
+class SurfaceSpec:
+    """``dphi(t) = amplitude sin(omega t)`` (37): the first equality's target moves
+    (amplitude in the constraint's units of phi, omega in rad/s). Zero amplitude: fixed."""
+
+    amplitude: float = 0.0
+    omega: float = 0.0
+
+    @property
+    def moving(self) -> bool:
+        return self.amplitude != 0.0
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Free coordinates ``q`` and velocities ``qd`` at ``t = 0`` (None: the keyframe's).
+
+    The plant completes the state: holonomic plants solve the dependent coordinates on the
+    (possibly moving) surface and take the dependent velocities that keep ``J qd`` equal to
+    the surface's rate; rolling plants keep the keyframe's dependent positions and take
+    ``qd = R zd``.
+    """
+
+    q: tuple[float, ...] | None = None
+    qd: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What to track and what disturbs (module docstring).
+
+    ``lambda_d``: desired multiplier, one value per constraint row, in the plant's lambda
+    units (holonomic plants; None otherwise). ``duration`` (s). ``window``: length (s) of the
+    evaluation window at the end of the run (the ``*_last`` metrics); None means one
+    disturbance period.
+    """
+
+    name: str
+    reference: ReferenceSpec
+    disturbance: DisturbanceSpec
+    lambda_d: tuple[float, ...] | None = None
+    surface: SurfaceSpec = field(default_factory=SurfaceSpec)
+    initial: InitialState = field(default_factory=InitialState)
+    duration: float = 20.0
+    window: float | None = None
+    source: str = "<python>"
+
+    def __post_init__(self) -> None:
+        _check(self)
+
+    @property
+    def evaluation_window(self) -> float:
+        """Length (s) of the evaluation window: ``window``, else the disturbance period."""
+        return self.disturbance.period if self.window is None else self.window
+
+
+def _finite(values, src: str, where: str) -> None:
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise spec_error(src, where, f"expected finite numbers, got {v!r}")
+
+
+def _check(t: TaskSpec) -> None:
+    src = t.source
+    if not t.name or "/" in t.name or "\\" in t.name or t.name in (".", ".."):
+        raise spec_error(src, "task.name", f"must be a plain name (no path), got {t.name!r}")
+    r = t.reference
+    k = len(r.amplitude)
+    if k == 0:
+        raise spec_error(src, "task.reference.amplitude", "needs one value per free coordinate")
+    for fld in ("amplitude", "omega", "phase", "offset"):
+        vals = getattr(r, fld)
+        if len(vals) != k:
+            raise spec_error(src, f"task.reference.{fld}", f"needs {k} values (as amplitude), "
+                             f"got {len(vals)}")
+        _finite(vals, src, f"task.reference.{fld}")
+    d = t.disturbance
+    if len(d.high) != len(d.low):
+        raise spec_error(src, "task.disturbance.low", f"needs as many values as high "
+                         f"({len(d.high)}), got {len(d.low)}")
+    _finite(d.high, src, "task.disturbance.high")
+    _finite(d.low, src, "task.disturbance.low")
+    if not (math.isfinite(d.period) and d.period > 0):
+        raise spec_error(src, "task.disturbance.period", f"must be > 0 s, got {d.period}")
+    if t.lambda_d is not None:
+        _finite(t.lambda_d, src, "task.lambda_d")
+    _finite((t.surface.amplitude, t.surface.omega), src, "task.surface")
+    for fld in ("q", "qd"):
+        vals = getattr(t.initial, fld)
+        if vals is not None:
+            if len(vals) != k:
+                raise spec_error(src, f"task.initial.{fld}", f"needs one value per free "
+                                 f"coordinate ({k}), got {len(vals)}")
+            _finite(vals, src, f"task.initial.{fld}")
+    if not (math.isfinite(t.duration) and t.duration > 0):
+        raise spec_error(src, "task.duration", f"must be a positive number of seconds, got "
+                         f"{t.duration}")
+    if t.window is not None and not (math.isfinite(t.window) and t.window > 0):
+        raise spec_error(src, "task.window", f"must be a positive number of seconds, got {t.window}")
+
+
+def check_against_plant(task: TaskSpec, plant) -> None:
+    """Sizes that need both specs: reference per free coordinate, disturbance per joint,
+    lambda_d per constraint row (``n_rows``: rows of the built plant, or None to skip)."""
+    k, n = len(plant.free), len(plant.joints)
+    if len(task.reference.amplitude) != k:
+        raise spec_error(task.source, "task.reference", f"needs one value per free coordinate "
+                         f"of plant {plant.name!r} ({k}: {list(plant.free)}), got "
+                         f"{len(task.reference.amplitude)}")
+    if len(task.disturbance.high) != n:
+        raise spec_error(task.source, "task.disturbance", f"needs one value per joint of plant "
+                         f"{plant.name!r} ({n}: {list(plant.joints)}), got "
+                         f"{len(task.disturbance.high)}")
+    if plant.kind == "holonomic" and task.lambda_d is None:
+        raise spec_error(task.source, "task.lambda_d", f"plant {plant.name!r} is holonomic: give "
+                         "the desired multiplier, one value per constraint row")
+    if plant.kind == "nonholonomic":
+        if task.lambda_d is not None:
+            raise spec_error(task.source, "task.lambda_d", f"plant {plant.name!r} is "
+                             "nonholonomic: its contact force is not controlled, remove lambda_d")
+        if task.surface.moving:
+            raise spec_error(task.source, "task.surface", f"plant {plant.name!r} has no "
+                             "equality surface to perturb")
