@@ -1,19 +1,16 @@
 """Shared fixtures: Example 1 closed-loop runs are the expensive part of the suite.
 
-One run of ``PAPER_DURATION`` simulated seconds costs ~0.8 s of wall time (about 0.1 ms per
-1 ms control step), so runs are cached for the whole session and shared between the force
-study (``test_force_law.py``) and the paper's claims (``test_example1_claims.py``): the
-Case 2 run at ``k_lambda = 40`` is the same run in both files.
+One run of ``PAPER_DURATION`` simulated seconds costs ~0.8 s of wall time, so runs are
+cached for the whole session and shared between test files: the Case 2 run at
+``k_lambda = 40`` is the same run in the force study and in the paper's claims.
 """
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
-from afc_mj import example1
+from afc_mj.run.commands import simulate_case
 
 # One period 2 pi of the square-wave disturbance plus one second, so a window after t = 2 pi
 # (the second "high" half-period of d) is seen in every run; short enough to keep the
@@ -28,21 +25,16 @@ def paper_duration() -> float:
 
 
 @pytest.fixture(scope="session")
-def example1_run():
-    """``example1_run(case, duration=PAPER_DURATION)``: a cached :func:`afc_mj.example1.simulate`.
-
-    ``case`` is a case name or an :class:`afc_mj.example1.Example1Case`; runs are keyed by the
-    case's full parameter set, so two cases differing only in ``name`` still run separately.
-    Tests must not modify the returned arrays.
-    """
+def case_run():
+    """``case_run(name, duration=PAPER_DURATION, controller=None, task=None)``: a cached
+    :func:`afc_mj.run.commands.simulate_case`. Runs are keyed by the full specs (frozen,
+    hashable). Tests must not modify the returned arrays."""
     cache: dict = {}
 
-    def run(case, duration: float = PAPER_DURATION):
-        if isinstance(case, str):
-            case = example1.get_case(case)
-        key = (tuple(sorted(dataclasses.asdict(case).items())), float(duration))
+    def run(name: str, duration: float = PAPER_DURATION, *, controller=None, task=None):
+        key = (name, float(duration), controller, task)
         if key not in cache:
-            cache[key] = example1.simulate(case, duration=duration)
+            cache[key] = simulate_case(name, duration=duration, controller=controller, task=task)
         return cache[key]
 
     return run

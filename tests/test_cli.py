@@ -34,8 +34,11 @@ def test_unknown_name_is_a_one_line_error(capsys, tmp_path):
         (["run", "example1", "--duration", "nan"], "must be a positive number"),
         (["run", "example1", "--duration", "abc"], "not a number"),
         (["run", "example1", "--jobs", "0"], "must be >= 1"),
+        (["run", "example1", "--controller", "pd"], "--task and --controller go with --plant"),
+        (["run", "example1", "--plant", "wheel"], "give either an experiment NAME or --plant"),
     ],
-    ids=["negative-duration", "nan-duration", "text-duration", "zero-jobs"],
+    ids=["negative-duration", "nan-duration", "text-duration", "zero-jobs",
+         "controller-without-plant", "name-and-plant"],
 )
 def test_bad_value_exits_2_without_traceback(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -83,8 +86,10 @@ def test_paper_run_writes_recordings_and_documented_table(tmp_path):
     assert (tmp_path / "metrics.md").read_text().startswith("| example | case |")
     z = np.load(tmp_path / "example1" / "case3.npz")
     meta = json.loads(str(z["metadata"]))
-    assert meta["case"]["name"] == "case3" and meta["steps"] == 200
+    assert meta["case"] == "case3" and meta["steps"] == 200 and meta["status"] == "complete"
+    assert meta["controller"]["gains"] == {"p": 4.0, "k0": 40.0, "k_lambda": 40.0}
     assert z["t"].shape == (200,) and z["lambda"].shape == (200, 1)
+    assert z["qpos"].shape == (200, 2) and meta["sources"]["mjcf"].startswith("<!--")
 
 
 def test_plant_run_columns_are_documented_too(tmp_path):
@@ -97,6 +102,27 @@ def test_plant_run_columns_are_documented_too(tmp_path):
         assert [r["law"] for r in rows] == ["fuzzy", "pd"]  # no regressor supplied
         documented = _documented_columns()
         assert not [c for c in rows[0] if not _matches(c, documented)]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--plant", "nowhere"], "nowhere: --plant: no bundled plant of that name"),
+    (["run", "--plant", "wheel", "--controller", "lqr"], "lqr: --controller: expected one of"),
+    (["run", "--plant", "wheel", "--task", "missing.toml"], "missing.toml: file not found"),
+    (["run", "--plant", "three_link_arm", "--controller", "regressor"],
+     "plant.regressor: plant 'three_link_arm' supplies no regressor"),
+], ids=["unknown-plant", "unknown-law", "missing-task", "no-regressor"])
+def test_plant_run_errors_are_one_line(argv, message, capsys, tmp_path):
+    assert cli.main([*argv, "--out", str(tmp_path), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def test_a_folder_named_like_a_bundled_plant_does_not_shadow_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "wheel").mkdir()
+    assert cli.main(["run", "--plant", "wheel", "--controller", "pd", "--duration", "0.01",
+                     "--no-plots", "--out", "."]) == 0
+    assert (tmp_path / "wheel" / "pd.npz").is_file()
 
 
 def test_figures_are_written(tmp_path):

@@ -1,42 +1,123 @@
-"""A user's own controller plugs into the run loop with nothing but arrays."""
+"""A user's own controller plugs into the run loop through the Observation alone.
+
+The README's example is executed as written (extracted from README.md) on every bundled
+plant; a computed-torque law on the wheel checks the loop against the reduced model (41).
+"""
+
+import re
+from pathlib import Path
 
 import numpy as np
+import pytest
 
-from afc_mj import factory
-from afc_mj.constrained import build_plant
-from afc_mj.description import load_description
-from afc_mj.plant import model_path
-from afc_mj.simulate import run
-from afc_mj.wheel import WheelParameters
+from afc_mj.physics.wheel import WheelParameters
+from afc_mj.run.commands import plant_specs
+from afc_mj.run.runs import RunSpec, simulate
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _readme_controller():
+    """The ``MyPD`` class of README's 'Your own controller' section, executed."""
+    text = README.read_text().split("## Your own controller", 1)[1]
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    code = code[:code.index("plant, task, controllers =")]  # the class, not the usage lines
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    return scope["MyPD"]
+
+
+class GeometryProbe:
+    """Wraps a controller and checks PH3 (J L = 0, L[free] = I) on every observation."""
+
+    def __init__(self, inner, free):
+        self.inner, self.free, self.worst = inner, list(free), 0.0
+
+    def reset(self):
+        self.inner.reset()
+
+    def control(self, obs):
+        np.testing.assert_array_equal(obs.L[self.free], np.eye(len(self.free)))
+        self.worst = max(self.worst, float(np.abs(obs.J @ obs.L).max()))
+        return self.inner.control(obs)
+
+
+# Max |q_free - q_ref| over a 2 s run of the README's PD (the robust part of (23)/(48) with
+# the plant's own gains), measured (0.68, 1.0, 0.083, 0.024 rad) and rounded up: the arm's
+# PD sags under gravity (Case 4 of the paper), the wheel's phi starts 1 rad off its
+# reference cos t. A sign error in the law makes all of these diverge.
+BOUNDS = {"arm_circle": 0.8, "wheel": 1.0 + 1e-9, "three_link_arm": 0.1, "diff_drive": 0.05}
+
+
+@pytest.mark.parametrize("plant_name", list(BOUNDS))
+def test_readme_controller_runs_on_every_bundled_plant(plant_name):
+    MyPD = _readme_controller()
+    plant, task, controllers = plant_specs(plant_name)
+    probes = []
+
+    def factory(p, t, c):
+        ctrl = MyPD(p, t, c)
+        if p.spec.kind == "holonomic" and p.spec.holonomic.geometry == "measured":
+            ctrl = GeometryProbe(ctrl, p.info.free_index)
+            probes.append(ctrl)
+        return ctrl
+
+    rec = simulate(RunSpec(plant, task, controllers[0], plant_name, "my_pd"), duration=2.0,
+                   factory=factory)
+    assert rec.metadata["status"] == "complete" and rec.metadata["controller_class"] in (
+        "MyPD", "GeometryProbe")
+    err = np.abs(rec["q_free"] - rec["q_ref"])
+    assert err.max() < BOUNDS[plant_name]
+    if plant_name == "wheel":  # from phi(0) = 0 against phi_d(0) = 1, the error must shrink
+        assert err[-200:, 1].max() < 0.1 * err[0, 1]
+    for p in probes:  # measured geometry: PH3 holds to rounding at every step
+        assert p.worst < 1e-12
 
 
 class ComputedTorque:
     """tau = A_R (zdd_d - 2 w e_dot - w^2 e) for the wheel: exact reduced model (41), R^T B = I."""
 
-    free = (2, 3)
-
-    def __init__(self, reference, w: float):
-        self.reference, self.w = reference, w
+    def __init__(self, w: float):
+        self.w = w
         self.A = WheelParameters().reduced_inertia()
 
     def reset(self) -> None:
         pass
 
-    def control(self, t, q, qd, lam):
-        z_d, zd_d, zdd_d = self.reference(t)
-        e, e_dot = q[2:] - z_d, qd[2:] - zd_d
-        return self.A @ (zdd_d - 2 * self.w * e_dot - self.w**2 * e)
+    def control(self, obs):
+        e, e_dot = obs.q[2:] - obs.q_ref, obs.qd[2:] - obs.qd_ref
+        return self.A @ (obs.qdd_ref - 2 * self.w * e_dot - self.w**2 * e)
 
 
-def test_user_controller_tracks_through_the_generic_loop():
-    desc = load_description(model_path("wheel.toml"))
-    plant = build_plant(desc)
-    ref = factory.reference(desc)
-    rec = run(plant, ComputedTorque(ref, w=5.0), duration=3.0, disturbance=lambda t: np.zeros(4),
-              reference=ref)
+def test_computed_torque_tracks_through_the_generic_loop():
+    plant, task, controllers = plant_specs("wheel")
+    from dataclasses import replace
+
+    from afc_mj.specs import DisturbanceSpec
+
+    calm = replace(task, disturbance=DisturbanceSpec((0.0,) * 4, (0.0,) * 4))
+    rec = simulate(RunSpec(plant, calm, controllers[0], "wheel", "ct"), duration=3.0,
+                   factory=lambda p, t, c: ComputedTorque(w=5.0))
     err = rec["q_free"] - rec["q_ref"]
     # Exact model, no disturbance: e'' + 2w e' + w^2 e = 0 from e(0) = (0, -1), so
     # |e(3 s)| = (1 + 15) exp(-15) = 5e-6; 1e-3 leaves room for the one-step friction lag.
     assert np.abs(err[0]).max() == 1.0
     assert np.abs(err[-100:]).max() < 1e-3
-    assert "theta_norm_sq" not in rec.arrays and rec.metadata["parameter_groups"] == []
+    assert "theta_norm_sq" not in rec.arrays and rec.metadata["rule_count"] == 0
+
+
+def test_bad_torque_names_the_controller():
+    from afc_mj.run.loop import RunFailed
+
+    class Broken:
+        def reset(self):
+            pass
+
+        def control(self, obs):
+            return np.zeros(3)  # the wheel has 2 actuators
+
+    plant, task, controllers = plant_specs("wheel")
+    with pytest.raises(RunFailed, match=r"wheel/Broken: bad_torque at t = 0.0000 s: controller "
+                                        r"Broken returned torque of shape \(3,\), expected \(2,\)"):
+        simulate(RunSpec(plant, task, controllers[0], "wheel", "x"), duration=0.1,
+                 factory=lambda p, t, c: Broken())

@@ -9,19 +9,41 @@ import warnings
 import numpy as np
 import pytest
 
-from afc_mj import example1
-from afc_mj.approximator import ArmRegressor, BlockSpec, PartitionedFuzzyApproximator
-from afc_mj.arm import ArmParameters
-from afc_mj.fuzzy import (
-    FuzzyPartition,
-    Membership,
-    example1_position_sets,
-    example1_velocity_sets,
-    example2_heading_rate_sets,
-    example2_heading_sets,
-    grid_basis,
-)
-from afc_mj.projection import HardProjection, SmoothProjection, euler_step
+from afc_mj import paper
+from afc_mj.control.approximator import BlockSpec, PartitionedFuzzyApproximator
+from afc_mj.control.build import make_approximator
+from afc_mj.control.fuzzy import FuzzyPartition, Membership, grid_basis
+from afc_mj.control.projection import HardProjection, SmoothProjection, euler_step
+from afc_mj.control.regressors import ArmRegressor
+from afc_mj.physics.arm import ArmParameters
+from afc_mj.physics.build import build_plant
+from afc_mj.run.commands import bundled_plant
+
+
+def _partition(spec, side: str) -> FuzzyPartition:
+    return FuzzyPartition(dict(getattr(spec, side))[next(iter(dict(getattr(spec, side))))].memberships)
+
+
+def example1_position_sets() -> FuzzyPartition:
+    return _partition(paper.EXAMPLE1_PARTITION, "position")
+
+
+def example1_velocity_sets() -> FuzzyPartition:
+    return _partition(paper.EXAMPLE1_PARTITION, "velocity")
+
+
+def example2_heading_sets() -> FuzzyPartition:
+    return _partition(paper.EXAMPLE2_PARTITION, "position")
+
+
+def example2_heading_rate_sets() -> FuzzyPartition:
+    return _partition(paper.EXAMPLE2_PARTITION, "velocity")
+
+
+def _case_approximator(name: str):
+    case = paper.case(name)
+    plant = build_plant(bundled_plant(case.plant), check=False)
+    return make_approximator(plant, case.task, case.controller)
 
 # Sums of a handful of O(1) normalized terms: a few ulps of 1.
 SUM_TOL = 1e-12
@@ -177,7 +199,7 @@ class TestGridBasis:
 class TestExample1Approximator:
     @pytest.fixture
     def approx(self) -> PartitionedFuzzyApproximator:
-        return example1.make_approximator(example1.CASES["case2"])
+        return _case_approximator("case2")
 
     def test_sizes(self, approx):
         assert approx.n_params == 50
@@ -325,7 +347,7 @@ class TestGeneralApproximator:
 def test_case5_regressor_is_exact_for_the_true_masses():
     """Remark 3.5: Y(q1, qd1, zeta1, zeta2) [m1, m2] = M L zeta1 + C L zeta2 + G on the circle."""
     params = ArmParameters()
-    reg = example1.make_approximator(example1.CASES["case5"])
+    reg = _case_approximator("case5")
     assert isinstance(reg, ArmRegressor)
     rng = np.random.default_rng(4)
     L = np.array([1.0, 0.0])

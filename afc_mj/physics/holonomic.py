@@ -135,6 +135,11 @@ class HolonomicPlant(MjPlant):
     # --- initial state --------------------------------------------------------------------------
 
     def _initial_state(self, task: Task) -> None:
+        lam_d = task.spec.lambda_d
+        if lam_d is None or len(lam_d) != self.n_rows:
+            raise SpecError(f"{task.spec.source}: task.lambda_d: plant {self.spec.name!r} has "
+                            f"{self.n_rows} constraint row(s): give one desired multiplier per "
+                            f"row, got {None if lam_d is None else len(lam_d)}")
         if task.surface_moves:
             if self.n_rows != 1 or self._value_adr[0] is None:
                 raise SpecError(f"{task.spec.source}: task.surface: only a one-row tendon or "
@@ -201,7 +206,9 @@ class HolonomicPlant(MjPlant):
         if vel > MANIFOLD_TOL:
             raise self._fail("plant.keyframe", f"the initial velocity violates the constraint: "
                              f"|J qd| = {vel:.3g} > {MANIFOLD_TOL:g}")
-        self._refresh_geometry(0.0)
+        fault = self._refresh_geometry(0.0)
+        if fault is not None:
+            raise self._fail("plant.free", f"{fault.detail} at the keyframe")
 
     def _after_reset(self) -> None:
         self._find_rows()

@@ -24,9 +24,28 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec
 from ..specs.toml import load_controller, load_file, load_plant, load_task
-from .runs import Reporter, RunSpec, run_all, stderr_report
+from .runs import Reporter, RunSpec, run_all, simulate, stderr_report
 
 PAPER = tuple(paper.EXAMPLES)
+
+
+def bundled_plant(name: str) -> PlantSpec:
+    """The spec of a bundled plant (``arm_circle``, ``wheel``, ``three_link_arm``, ``diff_drive``)."""
+    return load_plant(resolve_plant_file(name))
+
+
+def case_run(name: str, *, task: TaskSpec | None = None,
+             controller: ControllerSpec | None = None) -> RunSpec:
+    """The paper's case ``name`` as a run, optionally with another task or controller."""
+    c = paper.case(name)
+    return RunSpec(bundled_plant(c.plant), task or c.task, controller or c.controller,
+                   c.example, c.name)
+
+
+def simulate_case(name: str, *, duration: float | None = None, task: TaskSpec | None = None,
+                  controller: ControllerSpec | None = None):
+    """Simulate the paper's case ``name`` (see :func:`case_run`); the recording."""
+    return simulate(case_run(name, task=task, controller=controller), duration=duration)
 
 
 def paper_runs(example: str) -> list[RunSpec]:

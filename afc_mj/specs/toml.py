@@ -30,12 +30,13 @@ class _Table:
             raise spec_error(source, where, f"must be a table, got {data!r}")
         unknown = sorted(set(data) - allowed)
         if unknown:
-            raise spec_error(source, f"{where}.{unknown[0]}", f"unknown field; allowed in "
+            at = unknown[0] if where == "file" else f"{where}.{unknown[0]}"
+            raise spec_error(source, at, f"unknown field; allowed in "
                              f"[{where}]: {', '.join(sorted(allowed))}")
         self.data = data
 
     def _at(self, key: str) -> str:
-        return f"{self.where}.{key}"
+        return key if self.where == "file" else f"{self.where}.{key}"
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -53,6 +54,7 @@ class _Table:
     def table(self, key: str, allowed: set[str], *, required: bool = False) -> _Table | None:
         v, found = self._get(key, None, required)
         return _Table(v, self._at(key), self.source, allowed) if found else None
+
 
     def number(self, key: str, default=None, *, required: bool = False) -> float:
         v, found = self._get(key, default, required)

@@ -1,0 +1,629 @@
+"""Numba kernels of the adaptive laws: the compiled twin of the numpy reference classes.
+
+The classes of :mod:`afc_mj.control.fuzzy`, :mod:`~afc_mj.control.approximator`,
+:mod:`~afc_mj.control.regressors`, :mod:`~afc_mj.control.projection`,
+:mod:`~afc_mj.control.force` and :mod:`~afc_mj.control.laws` are the readable reference;
+the functions here compute the same formulas, in the same floating-point operation order
+wherever the reference's order is defined by numpy elementwise arithmetic, as plain
+functions of arrays: ``@njit(cache=True)``, fixed-order loops, and no allocation (every
+result goes into an output or work array the caller passes in). Sums the reference leaves
+to BLAS (``Y @ theta``, ``theta @ theta``, ``J.T @ lambda_c``, ...) are sequential loops
+here, so those results agree with the reference to a few ulps, not bit for bit.
+:mod:`afc_mj.control.compiled` packs a built reference controller into these arrays.
+
+Encodings (all integer arrays are int64, all real arrays float64):
+
+* A fuzzy partition of one input is ``sets`` of shape ``(n_sets, 3)``, one row
+  ``[shape code, center, slope]`` per membership function, shape code :data:`SIGMOID` or
+  :data:`GAUSSIAN` (as a float). Several partitions are rows of one such table.
+* The inputs of a rule grid are ``inputs`` of shape ``(k, 3)``, one row
+  ``[free-coordinate index, first row in sets, number of sets]`` per input, in grid
+  (Kronecker) order.
+* An approximator is ``spec`` (int header, see the ``SPEC_*`` offsets), ``inputs`` (position
+  inputs first, then velocity inputs) and ``coef`` (``sets`` for :data:`FUZZY`; one row
+  ``[l1, l2, q2*, g, cos q2*, sin q2*]`` for :data:`ARM`; unused otherwise).
+* Parameter groups are ``groups_i`` of shape ``(n_groups, 3)``, rows ``[start, stop,
+  projection code]`` (a slice of theta; :data:`SMOOTH` or :data:`HARD`), and ``groups_f``
+  of shape ``(n_groups, 3)``, rows ``[gamma, bound M_theta, delta]`` (delta unused for hard).
+* ``law`` is ``[p (1/s), k0, dt (s), k_lambda, k_lambda / (1 + k_lambda)]``.
+
+Units follow the reference: angles in rad (or m), velocities per second, ``tau`` in the
+plant's generalized-force units (N m or N), ``lambda`` in the plant's lambda units.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+# Membership shape codes (column 0 of a sets table).
+SIGMOID = 0
+GAUSSIAN = 1
+# Projection codes (column 2 of groups_i).
+SMOOTH = 0
+HARD = 1
+# Approximator kinds (spec[SPEC_KIND]).
+NONE = 0
+FUZZY = 1
+ARM = 2
+DIAGONAL = 3
+
+# Offsets in the int header ``spec`` of an approximator.
+SPEC_KIND = 0  # NONE, FUZZY, ARM or DIAGONAL
+SPEC_N_OUT = 1  # outputs of Y (rows)
+SPEC_N_PARAMS = 2  # length of theta (columns of Y)
+SPEC_RULES_M = 3  # R_m: rules of the position grid (y_m, y_g)
+SPEC_RULES_V = 4  # rules of the velocity grid (1 without velocity sets); R_c = R_m * this
+SPEC_START_M = 5  # first column of block M, -1 if absent
+SPEC_START_C = 6  # first column of block C, -1 if absent
+SPEC_START_G = 7  # first column of block G, -1 if absent
+SPEC_N_POS = 8  # number of position inputs (first rows of ``inputs``)
+SPEC_N_VEL = 9  # number of velocity inputs (the next rows)
+SPEC_MAX_SETS = 10  # largest partition (length of the membership scratch)
+SPEC_SIZE = 11
+
+
+# --- fuzzy basis: Lemma 2.1, eq. (2) ---------------------------------------------------------
+
+
+@njit(cache=True)
+def logistic(z):
+    """``1 / (1 + exp(-z))`` in the reference's overflow-free form (``fuzzy._logistic``)."""
+    e = math.exp(-abs(z))
+    r = 1.0 / (1.0 + e)
+    return r if z >= 0 else e * r
+
+
+@njit(cache=True)
+def pairwise_sum(a, start, n):
+    """``a[start:start + n].sum()``; in numpy's summation order (8 accumulators) up to 128 terms.
+
+    Used for the normalization of (2), so that ``sum_j mu_j`` rounds as ``mu.sum()`` does
+    for any realistic partition. Beyond 128 terms numpy halves recursively; this (not
+    recursive: numba's cache cannot hold recursive functions) adds 128-term blocks in
+    sequence instead, which differs from numpy at the ulp level.
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(start, start + n):
+            res += a[i]
+        return res
+    total = 0.0
+    stop = start + n
+    block = start
+    while block < stop:
+        size = min(128, stop - block)
+        if size < 8:
+            res = 0.0
+            for i in range(block, block + size):
+                res += a[i]
+        else:
+            r0, r1, r2, r3 = a[block], a[block + 1], a[block + 2], a[block + 3]
+            r4, r5, r6, r7 = a[block + 4], a[block + 5], a[block + 6], a[block + 7]
+            i = block + 8
+            end = block + size
+            while i + 8 <= end:
+                r0 += a[i]
+                r1 += a[i + 1]
+                r2 += a[i + 2]
+                r3 += a[i + 3]
+                r4 += a[i + 4]
+                r5 += a[i + 5]
+                r6 += a[i + 6]
+                r7 += a[i + 7]
+                i += 8
+            res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+            while i < end:
+                res += a[i]
+                i += 1
+        total = res if block == start else total + res
+        block += size
+    return total
+
+
+@njit(cache=True)
+def membership(x, sets, out):
+    """Membership degrees ``mu_j(x)`` of one partition (``FuzzyPartition.membership``).
+
+    ``sets`` ``(k, 3)`` rows ``[shape code, center, slope]``; writes ``out[:k]``.
+    Sigmoid: ``logistic(slope (x - center))``; gaussian: ``exp(-slope (x - center)^2)``.
+    """
+    for j in range(sets.shape[0]):
+        u = x - sets[j, 1]
+        if sets[j, 0] == SIGMOID:
+            out[j] = logistic(sets[j, 2] * u)
+        else:
+            out[j] = math.exp(-sets[j, 2] * u * u)
+
+
+@njit(cache=True)
+def basis(x, sets, out):
+    """Normalized memberships ``mu_j(x) / sum_l mu_l(x)`` of eq. (2) for one input.
+
+    ``sets`` ``(k, 3)``; writes ``out[:k]`` (sums to 1), as ``FuzzyPartition.basis``.
+    """
+    k = sets.shape[0]
+    membership(x, sets, out)
+    total = pairwise_sum(out, 0, k)
+    for j in range(k):
+        out[j] = out[j] / total
+
+
+@njit(cache=True)
+def grid_basis(values, inputs, sets, mu, out):
+    """Normalized basis of the full rule grid over several inputs, eq. (2) (``grid_basis``).
+
+    ``values``: the free coordinates (or velocities) ``(kappa,)``; ``inputs`` ``(k, 3)``
+    rows ``[index into values, first row of sets, set count]``; ``sets`` the stacked
+    partitions; ``mu`` scratch of at least the largest set count. Writes the Kronecker
+    product ``basis_1(x_1) (x) ... (x) basis_k(x_k)`` into ``out[:prod counts]`` (products
+    in the reference's order, ``(b_1 b_2) b_3 ...``) and returns its length.
+    """
+    size = 1
+    for j in range(inputs.shape[0]):
+        first, count = inputs[j, 1], inputs[j, 2]
+        basis(values[inputs[j, 0]], sets[first:first + count], mu)
+        if j == 0:
+            for b in range(count):
+                out[b] = mu[b]
+        else:
+            # out[a * count + b] = out[a] * mu[b], filled from the end so that out[a] is
+            # read before its slot is overwritten.
+            for a in range(size - 1, -1, -1):
+                head = out[a]
+                for b in range(count - 1, -1, -1):
+                    out[a * count + b] = head * mu[b]
+        size *= count
+    return size
+
+
+# --- partitioned fuzzy approximator: Sec. V, eqs. (51)-(53) -----------------------------------
+
+
+@njit(cache=True)
+def fuzzy_features(spec, inputs, sets, q1, qd1, mu, y_m, y_v, y_c):
+    """``y_m`` (position grid, ``R_m``) and ``y_c = y_m (x) y_v`` (position x velocity
+    grid, ``R_c``) of the partitioned approximator (``PartitionedFuzzyApproximator.basis``).
+
+    ``q1``, ``qd1`` ``(kappa,)``; ``y_v`` receives the velocity grid (``R_c / R_m``). Without
+    velocity sets ``y_c`` is a copy of ``y_m``.
+    """
+    n_pos, n_vel = spec[SPEC_N_POS], spec[SPEC_N_VEL]
+    rules_m = grid_basis(q1, inputs[:n_pos], sets, mu, y_m)
+    if n_vel == 0:
+        for r in range(rules_m):
+            y_c[r] = y_m[r]
+        return
+    rules_v = grid_basis(qd1, inputs[n_pos:n_pos + n_vel], sets, mu, y_v)
+    for r in range(rules_m):
+        for s in range(rules_v):
+            y_c[r * rules_v + s] = y_m[r] * y_v[s]
+
+
+@njit(cache=True)
+def fuzzy_apply(spec, y_m, y_c, zeta1, zeta2, theta, out):
+    """``out = Y theta`` of ``Y = [Y_M Y_C Y_G]`` (eqs. (51)-(53)) without forming ``Y``.
+
+    Block M, output ``i``, ``zeta1`` index ``k``, rule ``r``: column
+    ``start + k n_out R_m + i R_m + r``, entry ``zeta1[k] y_m[r]``; block C the same with
+    ``zeta2``, ``y_c``, ``R_c``; block G: column ``start + i R_m + r``, entry ``y_m[r]``.
+    ``theta`` ``(n_params,)``, ``out`` ``(n_out,)``.
+    """
+    n = spec[SPEC_N_OUT]
+    kappa = zeta1.shape[0]
+    rules_m = spec[SPEC_RULES_M]
+    rules_c = rules_m * spec[SPEC_RULES_V]
+    start_m, start_c, start_g = spec[SPEC_START_M], spec[SPEC_START_C], spec[SPEC_START_G]
+    for i in range(n):
+        s = 0.0
+        if start_m >= 0:
+            for k in range(kappa):
+                col = start_m + k * n * rules_m + i * rules_m
+                for r in range(rules_m):
+                    s += (zeta1[k] * y_m[r]) * theta[col + r]
+        if start_c >= 0:
+            for k in range(kappa):
+                col = start_c + k * n * rules_c + i * rules_c
+                for r in range(rules_c):
+                    s += (zeta2[k] * y_c[r]) * theta[col + r]
+        if start_g >= 0:
+            col = start_g + i * rules_m
+            for r in range(rules_m):
+                s += y_m[r] * theta[col + r]
+        out[i] = s
+
+
+@njit(cache=True)
+def fuzzy_apply_transpose(spec, y_m, y_c, zeta1, zeta2, v, grad):
+    """``grad = Y^T v`` of ``Y = [Y_M Y_C Y_G]`` (eqs. (51)-(53)) without forming ``Y``.
+
+    Every column of ``Y`` has one nonzero (the layout of :func:`fuzzy_apply`), so each
+    ``grad`` entry is that entry times ``v`` of its row. ``v`` ``(n_out,)``, ``grad``
+    ``(n_params,)``, every entry written.
+    """
+    n = spec[SPEC_N_OUT]
+    kappa = zeta1.shape[0]
+    rules_m = spec[SPEC_RULES_M]
+    rules_c = rules_m * spec[SPEC_RULES_V]
+    start_m, start_c, start_g = spec[SPEC_START_M], spec[SPEC_START_C], spec[SPEC_START_G]
+    for i in range(n):
+        if start_m >= 0:
+            for k in range(kappa):
+                col = start_m + k * n * rules_m + i * rules_m
+                for r in range(rules_m):
+                    grad[col + r] = (zeta1[k] * y_m[r]) * v[i]
+        if start_c >= 0:
+            for k in range(kappa):
+                col = start_c + k * n * rules_c + i * rules_c
+                for r in range(rules_c):
+                    grad[col + r] = (zeta2[k] * y_c[r]) * v[i]
+        if start_g >= 0:
+            col = start_g + i * rules_m
+            for r in range(rules_m):
+                grad[col + r] = y_m[r] * v[i]
+
+
+# --- classical regressors (Remark 3.5) -------------------------------------------------------
+
+
+@njit(cache=True)
+def arm_regressor(par, q1, qd1, zeta1, zeta2, Y):
+    """Case 5 regressor of Example 1 (``ArmRegressor.regressor``, from (60) on ``q2 = q2*``).
+
+    ``par`` ``[l1 (m), l2 (m), q2* (rad), g (m/s^2), cos q2*, sin q2*]``; writes ``Y``
+    ``(2, 2)`` for ``theta = [m1, m2]`` (kg).
+    """
+    l1, l2, q2s, g, c2, s2 = par[0], par[1], par[2], par[3], par[4], par[5]
+    a, v, z1, z2 = q1[0], qd1[0], zeta1[0], zeta2[0]
+    c1 = math.cos(a)
+    c12 = math.cos(a + q2s)
+    Y[0, 0] = l1**2 * z1 + l1 * g * c1
+    Y[0, 1] = (l1**2 + l2**2 + 2 * l1 * l2 * c2) * z1 + l1 * g * c1 + l2 * g * c12
+    Y[1, 0] = 0.0
+    Y[1, 1] = (l2**2 + l1 * l2 * c2) * z1 + l1 * l2 * s2 * v * z2 + l2 * g * c12
+
+
+@njit(cache=True)
+def dense_apply(Y, theta, out):
+    """``out = Y theta`` for a dense ``Y`` ``(rows, cols)``, sequential sums."""
+    for i in range(Y.shape[0]):
+        s = 0.0
+        for j in range(Y.shape[1]):
+            s += Y[i, j] * theta[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def dense_apply_transpose(Y, v, grad):
+    """``grad = Y^T v`` for a dense ``Y`` ``(rows, cols)``, sequential sums."""
+    for j in range(Y.shape[1]):
+        s = 0.0
+        for i in range(Y.shape[0]):
+            s += Y[i, j] * v[i]
+        grad[j] = s
+
+
+@njit(cache=True)
+def approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, v, feat, y_theta, grad):
+    """``y_theta = Y theta`` and ``grad = Y^T v`` for the approximator ``spec`` (any kind).
+
+    FUZZY: the partitioned system (51)-(53); ARM: :func:`arm_regressor`; DIAGONAL:
+    ``Y = diag(zeta1)`` (Example 2's ``R^T H``). ``feat`` is scratch (see
+    :func:`feature_size`). ``y_theta`` ``(n_out,)``, ``grad`` ``(n_params,)``.
+    """
+    kind = spec[SPEC_KIND]
+    if kind == FUZZY:
+        rules_m = spec[SPEC_RULES_M]
+        rules_v = spec[SPEC_RULES_V]
+        o = 0
+        mu = feat[o:o + spec[SPEC_MAX_SETS]]
+        o += spec[SPEC_MAX_SETS]
+        y_m = feat[o:o + rules_m]
+        o += rules_m
+        y_v = feat[o:o + rules_v]
+        o += rules_v
+        y_c = feat[o:o + rules_m * rules_v]
+        fuzzy_features(spec, inputs, coef, q1, qd1, mu, y_m, y_v, y_c)
+        fuzzy_apply(spec, y_m, y_c, zeta1, zeta2, theta, y_theta)
+        fuzzy_apply_transpose(spec, y_m, y_c, zeta1, zeta2, v, grad)
+    elif kind == ARM:
+        Y = feat[:4].reshape((2, 2))
+        arm_regressor(coef[0], q1, qd1, zeta1, zeta2, Y)
+        dense_apply(Y, theta, y_theta)
+        dense_apply_transpose(Y, v, grad)
+    elif kind == DIAGONAL:
+        for i in range(zeta1.shape[0]):
+            y_theta[i] = zeta1[i] * theta[i]
+            grad[i] = zeta1[i] * v[i]
+
+
+@njit(cache=True)
+def feature_size(spec):
+    """Length of the ``feat`` scratch :func:`approximate` needs for ``spec``."""
+    kind = spec[SPEC_KIND]
+    if kind == FUZZY:
+        rules_m, rules_v = spec[SPEC_RULES_M], spec[SPEC_RULES_V]
+        return spec[SPEC_MAX_SETS] + rules_m + rules_v + rules_m * rules_v
+    if kind == ARM:
+        return 4
+    return 0
+
+
+# --- projection laws (22)/(35)/(47) and their Euler step ------------------------------------
+
+
+@njit(cache=True)
+def smooth_rate(theta, raw, bound, delta, out):
+    """``thetadot`` of the smoothed projection (35) for ``raw = -gamma Y^T v``.
+
+    Returns raw inside the ball ``||theta||^2 <= M`` or for an inward update, else
+    ``raw - (||theta||^2 - M) (raw . theta) / (delta ||theta||^2) theta``. ``out`` may be
+    ``raw``. Returns whether the projection term acted (``SmoothProjection.rate``).
+    """
+    norm_sq = 0.0
+    outward = 0.0
+    for j in range(theta.shape[0]):
+        norm_sq += theta[j] * theta[j]
+        outward += raw[j] * theta[j]
+    if norm_sq <= bound or outward <= 0.0:
+        for j in range(theta.shape[0]):
+            out[j] = raw[j]
+        return False
+    coef = -(norm_sq - bound) * outward / (delta * norm_sq)
+    for j in range(theta.shape[0]):
+        out[j] = raw[j] + coef * theta[j]
+    return True
+
+
+@njit(cache=True)
+def hard_rate(theta, raw, bound, out):
+    """``thetadot`` of the standard projection (22)/(45)/(47) for ``raw = -gamma Y^T v``.
+
+    On or outside the sphere ``||theta||^2 = M`` with an outward update, the radial part
+    ``(raw . theta) / ||theta||^2 theta`` is removed. ``out`` may be ``raw``. Returns whether
+    it acted (``HardProjection.rate``).
+    """
+    norm_sq = 0.0
+    outward = 0.0
+    for j in range(theta.shape[0]):
+        norm_sq += theta[j] * theta[j]
+        outward += raw[j] * theta[j]
+    if norm_sq < bound or outward <= 0.0:
+        for j in range(theta.shape[0]):
+            out[j] = raw[j]
+        return False
+    c = outward / norm_sq
+    for j in range(theta.shape[0]):
+        out[j] = raw[j] - c * theta[j]
+    return True
+
+
+@njit(cache=True)
+def euler_step(theta, raw, kind, bound, delta, dt, rate):
+    """One explicit-Euler step (``dt`` s) of the projected law, in place on ``theta``.
+
+    ``kind`` :data:`SMOOTH` (35) or :data:`HARD` (22)/(47); ``rate`` is scratch of
+    ``theta``'s length (may be ``raw``). A step that leaves the invariant ball (radius^2
+    ``M + delta`` resp. ``M``) is rescaled onto its surface. Returns whether the projection
+    acted or the step was rescaled (``projection.euler_step``).
+    """
+    if kind == SMOOTH:
+        active = smooth_rate(theta, raw, bound, delta, rate)
+        radius_sq = bound + delta
+    else:
+        active = hard_rate(theta, raw, bound, rate)
+        radius_sq = bound
+    norm_sq = 0.0
+    for j in range(theta.shape[0]):
+        theta[j] = theta[j] + dt * rate[j]
+        norm_sq += theta[j] * theta[j]
+    if norm_sq > radius_sq:
+        scale = math.sqrt(radius_sq / norm_sq)
+        for j in range(theta.shape[0]):
+            theta[j] *= scale
+        active = True
+    return active
+
+
+@njit(cache=True)
+def adapt(theta, grad, groups_i, groups_f, dt, raw, active):
+    """Euler step of ``thetadot = Proj[-gamma Y^T v]`` per parameter group (``_adapt``).
+
+    ``grad = Y^T v`` ``(n_params,)``; ``raw`` scratch ``(n_params,)``; ``active``
+    ``(n_groups,)`` bool receives each group's projection activity. The groups' slices are
+    ``groups_i[g, 0]:groups_i[g, 1]``; (54)-(56) per block, or one group for all of theta.
+    """
+    for g in range(groups_i.shape[0]):
+        a, b = groups_i[g, 0], groups_i[g, 1]
+        gamma = groups_f[g, 0]
+        for j in range(a, b):
+            raw[j] = -gamma * grad[j]
+        active[g] = euler_step(theta[a:b], raw[a:b], groups_i[g, 2], groups_f[g, 1],
+                               groups_f[g, 2], dt, raw[a:b])
+
+
+@njit(cache=True)
+def group_norms_sq(theta, groups_i, out):
+    """``||theta_g||^2`` per parameter group into ``out`` ``(n_groups,)`` (weight units^2)."""
+    for g in range(groups_i.shape[0]):
+        s = 0.0
+        for j in range(groups_i[g, 0], groups_i[g, 1]):
+            s += theta[j] * theta[j]
+        out[g] = s
+
+
+# --- force feedback of (23) -------------------------------------------------------------------
+
+
+@njit(cache=True)
+def force_command(lam, lam_d, k_lambda, gain, literal, last, out):
+    """``lambda_c`` of (23) in discrete time (``ForceFeedback.command``), shape ``(m,)``.
+
+    A non-finite ``lam`` (no measurement yet) gives the feedforward ``lam_d``. Literal:
+    ``lam_d - k_lambda (lam - lam_d)``; implicit: ``lam_d - gain (lam - last)`` with
+    ``gain = k_lambda / (1 + k_lambda)`` and ``last`` the previous command, which is then
+    updated to ``out``.
+    """
+    m = out.shape[0]
+    finite = True
+    for r in range(m):
+        if not math.isfinite(lam[r]):
+            finite = False
+    for r in range(m):
+        if not finite:
+            out[r] = lam_d[r]
+        elif literal:
+            out[r] = lam_d[r] - k_lambda * (lam[r] - lam_d[r])
+        else:
+            out[r] = lam_d[r] - gain * (lam[r] - last[r])
+    for r in range(m):
+        last[r] = out[r]
+
+
+# --- the two laws ----------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2):
+    """Errors (16) and the known signals of Sec. V, shape ``(kappa,)`` each.
+
+    ``xbar1 = q1 - q1_d``, ``xbar2 = qd1 - qd1_d + p xbar1``, ``zeta1 = qdd1_d - p (qd1 -
+    qd1_d)``, ``zeta2 = qd1_d - p xbar1`` with ``q1 = q[free]``, ``qd1 = qd[free]``.
+    """
+    for k in range(free.shape[0]):
+        a = q[free[k]]
+        b = qd[free[k]]
+        x1 = a - q_ref[k]
+        q1[k] = a
+        qd1[k] = b
+        xbar1[k] = x1
+        xbar2[k] = b - qd_ref[k] + p * x1
+        zeta1[k] = qdd_ref[k] - p * (b - qd_ref[k])
+        zeta2[k] = qd_ref[k] - p * x1
+
+
+@njit(cache=True)
+def step_work_size(spec, kappa, n):
+    """Length of the ``work`` array :func:`holonomic_step` / :func:`nonholonomic_step` need."""
+    return 6 * kappa + 2 * n + 2 * spec[SPEC_N_PARAMS] + feature_size(spec)
+
+
+@njit(cache=True)
+def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
+                   free, law, literal, E, spec, inputs, coef, groups_i, groups_f,
+                   theta, active, force_last, lam_c, work, tau):
+    """One control period of Theorem 3.1, eq. (23) (``HolonomicController.control``).
+
+    ``tau = Y1 theta - k0 E xbar2 - J^T lambda_c`` (``Y1 theta`` only with an approximator,
+    ``spec[SPEC_KIND] != NONE``), then ``theta`` advances by one Euler step of
+    ``Proj[-gamma Y1^T L xbar2]`` ((22), (35), per group (54)-(56)) and ``lambda_c`` follows
+    :func:`force_command`.
+
+    Observation: ``q``, ``qd`` ``(n,)``; ``lam``, ``lam_d`` ``(m,)``; ``q_ref``, ``qd_ref``,
+    ``qdd_ref`` ``(kappa,)``; ``J`` ``(m, n)``; ``L`` ``(n, kappa)`` (unused without an
+    approximator). Constants: ``free`` ``(kappa,)``, ``law``, ``literal`` (bool force
+    mode), ``E`` ``(n, kappa)``, the approximator ``spec``, ``inputs``, ``coef`` and
+    ``groups_i``, ``groups_f``. State, updated in place: ``theta``, ``active``,
+    ``force_last`` (previous ``lambda_c``), ``lam_c``. ``work`` of
+    :func:`step_work_size`; ``tau`` ``(n,)`` receives the torque.
+    """
+    p, k0, dt, k_lambda, gain = law[0], law[1], law[2], law[3], law[4]
+    kappa = free.shape[0]
+    n = tau.shape[0]
+    m = lam_c.shape[0]
+    n_params = spec[SPEC_N_PARAMS]
+    o = 0
+    q1 = work[o:o + kappa]
+    o += kappa
+    qd1 = work[o:o + kappa]
+    o += kappa
+    xbar1 = work[o:o + kappa]
+    o += kappa
+    xbar2 = work[o:o + kappa]
+    o += kappa
+    zeta1 = work[o:o + kappa]
+    o += kappa
+    zeta2 = work[o:o + kappa]
+    o += kappa
+    v = work[o:o + n]
+    o += n
+    y_theta = work[o:o + n]
+    o += n
+    grad = work[o:o + n_params]
+    o += n_params
+    raw = work[o:o + n_params]
+    o += n_params
+    feat = work[o:]
+    tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2)
+    force_command(lam, lam_d, k_lambda, gain, literal, force_last, lam_c)
+    for j in range(n):
+        ex = 0.0
+        for k in range(kappa):
+            ex += E[j, k] * xbar2[k]
+        jl = 0.0
+        for r in range(m):
+            jl += J[r, j] * lam_c[r]
+        tau[j] = -k0 * ex - jl
+    if spec[SPEC_KIND] != NONE:
+        for j in range(n):
+            s = 0.0
+            for k in range(kappa):
+                s += L[j, k] * xbar2[k]
+            v[j] = s
+        approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, v, feat, y_theta, grad)
+        for j in range(n):
+            tau[j] += y_theta[j]
+        adapt(theta, grad, groups_i, groups_f, dt, raw, active)
+
+
+@njit(cache=True)
+def nonholonomic_step(q, qd, q_ref, qd_ref, qdd_ref, free, law, RtB_inv, spec, inputs, coef,
+                      groups_i, groups_f, theta, active, work, tau):
+    """One control period of Corollary 4.1, eqs. (47)-(48) (``NonholonomicController.control``).
+
+    ``tau = (R^T B)^{-1} (Y2 theta - k0 xbar2)`` (``Y2 theta`` only with an approximator),
+    then ``theta`` advances by one Euler step of ``Proj[-gamma Y2^T xbar2]`` (47).
+    ``RtB_inv`` ``(kappa, kappa)``; ``tau`` ``(kappa,)``; the other arguments as in
+    :func:`holonomic_step` (``law[3:]`` unused).
+    """
+    p, k0, dt = law[0], law[1], law[2]
+    kappa = free.shape[0]
+    n_params = spec[SPEC_N_PARAMS]
+    o = 0
+    q1 = work[o:o + kappa]
+    o += kappa
+    qd1 = work[o:o + kappa]
+    o += kappa
+    xbar1 = work[o:o + kappa]
+    o += kappa
+    xbar2 = work[o:o + kappa]
+    o += kappa
+    zeta1 = work[o:o + kappa]
+    o += kappa
+    zeta2 = work[o:o + kappa]
+    o += kappa
+    u = work[o:o + kappa]
+    o += kappa
+    y_theta = work[o:o + kappa]
+    o += kappa
+    grad = work[o:o + n_params]
+    o += n_params
+    raw = work[o:o + n_params]
+    o += n_params
+    feat = work[o:]
+    tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2)
+    for k in range(kappa):
+        u[k] = -k0 * xbar2[k]
+    if spec[SPEC_KIND] != NONE:
+        approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, xbar2, feat, y_theta, grad)
+        for k in range(kappa):
+            u[k] = u[k] + y_theta[k]
+        adapt(theta, grad, groups_i, groups_f, dt, raw, active)
+    for i in range(kappa):
+        s = 0.0
+        for k in range(kappa):
+            s += RtB_inv[i, k] * u[k]
+        tau[i] = s
+
+
