@@ -35,9 +35,11 @@ class Observation:
     before any step). ``q_ref``, ``qd_ref``, ``qdd_ref``: the task's reference of the free
     coordinates and its derivatives, shape ``(kappa,)``. ``lambda_d``: the task's desired
     multiplier, shape ``(m,)`` (holonomic tasks; else None). ``J`` ``(m, n)`` and ``L``
-    ``(n, kappa)`` of (8) for holonomic plants, ``R`` ``(n, kappa)`` of (11) for rolling
-    plants: the geometry the plant supplies (measured at the current state, or frozen at
-    the initial state with ``geometry = "nominal"``); None when not supplied.
+    ``(n, kappa)`` of (8) for holonomic plants, ``R`` ``(n, kappa)`` of (11): the geometry
+    the plant supplies (measured at the current state, or frozen at
+    the initial state with ``geometry = "nominal"``); None when not supplied (the rolling
+    plants do not supply ``R`` per step: it costs a contact Jacobian and a least-squares
+    solve, and the built-in laws need only the constant ``(R^T B)^-1``).
     """
 
     t: float

@@ -7,17 +7,27 @@ Jacobians (efc_J, mj_jac) and differ from the closed forms by rounding and by th
 carriage masses only where masses enter (they do not enter J, L or R).
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from afc_mj.arm import ArmParameters
-from afc_mj.constrained import build_plant
-from afc_mj.description import load_description
-from afc_mj.geometry import GeometryError, holonomic_L, rolling_R
-from afc_mj.plant import model_path
-from afc_mj.wheel import WheelParameters
+from afc_mj import paper
+from afc_mj.physics.arm import ArmParameters
+from afc_mj.physics.build import build_plant
+from afc_mj.physics.geometry import GeometryError, holonomic_L, rolling_R
+from afc_mj.physics.mjcf import bundled_plants
+from afc_mj.physics.wheel import WheelParameters
+from afc_mj.run.commands import bundled_plant
+from afc_mj.specs import InitialState, load_task
+from afc_mj.tasks import Task
 
 TOL = 1e-9
+
+
+def test_every_bundled_plant_has_a_geometry_test():
+    # The module's claim "on every bundled plant": a new bundled plant needs its oracle here.
+    assert set(bundled_plants()) == {"arm_circle", "wheel", "three_link_arm", "diff_drive"}
 
 
 def test_holonomic_L_is_the_implicit_function_derivative():
@@ -54,22 +64,41 @@ def test_rolling_R_rejects_constrained_free_velocities():
 
 def test_arm_J_and_L_equal_the_paper(rng):
     """Example 1: J = [0, -2 l1 l2 sin q2] (61) in the paper's units, L = [1, 0]^T."""
-    desc = load_description(model_path("arm_circle.toml"))
-    plant = build_plant(desc)
+    plant = build_plant(bundled_plant("arm_circle"))
     params = ArmParameters()
     for _ in range(20):
-        q = np.array([rng.uniform(-np.pi, np.pi), params.q2_star])
-        plant.reset(q=q, qd=np.array([rng.uniform(-2, 2), 0.0]))
+        q1, qd1 = rng.uniform(-np.pi, np.pi), rng.uniform(-2, 2)
+        spec = dataclasses.replace(paper.EXAMPLE1_TASK, initial=InitialState(q=(q1,), qd=(qd1,)))
+        obs = plant.reset(Task(spec))
+        q = np.array([q1, params.q2_star])
+        np.testing.assert_allclose(plant.q, q, rtol=0, atol=TOL)
         np.testing.assert_allclose(plant.jacobian(), params.jacobian(q), rtol=0, atol=TOL)
         np.testing.assert_allclose(plant.L(), [[1.0], [0.0]], rtol=0, atol=TOL)
-    # and as used by the controller: the nominal geometry is the paper's constant J(q2*)
-    np.testing.assert_allclose(plant.nominal_J, [[0.0, -2.0]], atol=TOL)
+        # and as used by the controller (geometry = "nominal"): the paper's constant J(q2*)
+        np.testing.assert_allclose(obs.J, [[0.0, -2.0]], rtol=0, atol=TOL)
+        np.testing.assert_allclose(obs.L, [[1.0], [0.0]], rtol=0, atol=TOL)
+
+
+def test_arm_nominal_geometry_is_frozen_at_the_initial_state():
+    """geometry = "nominal": every observation carries J, L of the initial state, even when
+    the state leaves q2* (here on the perturbed surface, where q2 moves by ~0.1 rad)."""
+    plant = build_plant(bundled_plant("arm_circle"))
+    params = ArmParameters()
+    obs = plant.reset(Task(paper.EXAMPLE1_PERTURBED_TASK))
+    J0 = params.jacobian(plant.q)
+    np.testing.assert_allclose(obs.J, J0, rtol=0, atol=TOL)
+    for _ in range(500):  # a quarter period of 0.2 sin 3t: q2 leaves pi/2
+        obs = plant.step(np.zeros(2), np.zeros(2))
+        np.testing.assert_array_equal(obs.J, J0)
+        np.testing.assert_array_equal(obs.L, [[1.0], [0.0]])
+    assert abs(plant.q[1] - params.q2_star) > 0.05  # the measured J did change (not vacuous)
+    assert abs(params.jacobian(plant.q)[0, 1] - J0[0, 1]) > 1e-3
 
 
 def test_wheel_R_equals_the_paper(rng):
     """Example 2: R(q) = [[cos phi, 0], [sin phi, 0], [1, 0], [0, 1]]."""
-    plant = build_plant(load_description(model_path("wheel.toml")))
-    plant.reset()
+    plant = build_plant(bundled_plant("wheel"))
+    plant.reset(Task(paper.EXAMPLE2_TASK))
     for _ in range(20):
         plant.step(rng.uniform(-3, 3, 2), np.zeros(4))  # roll and turn to new states
         for _ in range(50):
@@ -88,8 +117,8 @@ def diff_drive_R(psi: float, r: float = 0.1, b: float = 0.2) -> np.ndarray:
 
 
 def test_diff_drive_R_equals_the_analytic_R(rng):
-    plant = build_plant(load_description(model_path("diff_drive/diff_drive.toml")))
-    plant.reset()
+    plant = build_plant(bundled_plant("diff_drive"))
+    plant.reset(Task(load_task(bundled_plants()["diff_drive"])))
     for _ in range(20):
         tau = rng.uniform(-0.05, 0.05, 2) + np.array([-0.05, 0.05])  # drive and turn left
         for _ in range(50):
@@ -111,14 +140,17 @@ def three_link_J(q, l=(1.0, 0.8, 0.6), c=(0.4, 0.4)) -> np.ndarray:
 
 
 def test_three_link_J_and_L_equal_the_analytic_forms(rng):
-    plant = build_plant(load_description(model_path("three_link_arm/three_link_arm.toml")))
-    plant.reset()
+    plant = build_plant(bundled_plant("three_link_arm"))
+    plant.reset(Task(load_task(bundled_plants()["three_link_arm"])))
     for _ in range(20):
         for _ in range(int(rng.integers(1, 6))):
-            plant.step(rng.uniform(-5, 5, 3), np.zeros(3))
-        # geometry = "measured": jacobian() and L() are those of the current state
+            obs = plant.step(rng.uniform(-5, 5, 3), np.zeros(3))
+        # geometry = "measured": jacobian() and L() are those of the current state, and the
+        # observation given to the controller carries them
         J = three_link_J(plant.q)
         np.testing.assert_allclose(plant.jacobian(), J, rtol=0, atol=TOL)
+        np.testing.assert_allclose(obs.J, J, rtol=0, atol=TOL)
+        np.testing.assert_array_equal(obs.q, plant.q)
         L_expected = np.vstack([np.eye(2), -J[:, :2] / J[0, 2]])
         np.testing.assert_allclose(plant.L(), L_expected, rtol=0, atol=TOL)
         np.testing.assert_allclose(J @ plant.L(), 0.0, atol=TOL)  # PH3
@@ -126,11 +158,10 @@ def test_three_link_J_and_L_equal_the_analytic_forms(rng):
     assert abs(three_link_J(plant.q)[0, 0]) > 0.05
 
 
-def test_wheel_slip_reading_is_the_papers_rolling_residual():
+def test_wheel_slip_reading_is_the_papers_rolling_residual(case_run):
     """The generic slip (contact-point Jacobian times qd) is xd - thetad cos phi, yd - thetad sin phi."""
-    from afc_mj import example2
-
-    rec = example2.simulate("case7_fuzzy", duration=1.0)
+    rec = case_run("case7_fuzzy", 1.0)
     q, qd = rec["q"], rec["qd"]
     expected = np.array([WheelParameters().slip(a, b) for a, b in zip(q, qd, strict=True)])
     np.testing.assert_allclose(rec["slip"], expected, rtol=0, atol=TOL)
+    assert np.abs(expected).max() > 1e-5  # not vacuous: the residual is nonzero (one-step lag)

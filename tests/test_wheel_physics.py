@@ -1,9 +1,11 @@
 """The MuJoCo wheel of Example 2 (models/wheel.xml) against the paper's reduced model.
 
-The oracle is :class:`afc_mj.wheel.WheelParameters`: the mass matrix ``diag(m, m, I_theta,
-I_phi)`` of (12), the reduced dynamics (41) ``(m + I_theta) thetadd = tau1 + d1 cos phi + d2
-sin phi + d3``, ``I_phi phidd = tau2 + d4`` and the multiplier from rows 1-2 of (12),
-``lambda = m (xdd, ydd) - (d1, d2)`` with ``xdd = thetadd cos phi - thetad phid sin phi``.
+The oracle is :class:`afc_mj.physics.wheel.WheelParameters`: the mass matrix ``diag(m, m,
+I_theta, I_phi)`` of (12), the reduced dynamics (41) ``(m + I_theta) thetadd = tau1 + d1 cos
+phi + d2 sin phi + d3``, ``I_phi phidd = tau2 + d4`` and the multiplier from rows 1-2 of
+(12), ``lambda = m (xdd, ydd) - (d1, d2)`` with ``xdd = thetadd cos phi - thetad phid sin
+phi``. The plant is the generic :class:`afc_mj.physics.rolling.NonholonomicPlant` of
+``models/wheel.toml``, driven through ``reset(Task(...))`` and ``step(tau, d)``.
 
 MuJoCo enforces rolling through Coulomb friction on the velocity at the end of each 1 ms step,
 using the contact frame at the start of the step. The heading turns by ``phid h`` within the
@@ -13,13 +15,20 @@ is given next to each tolerance.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import mujoco
 import numpy as np
 import pytest
 
-from afc_mj import example2
-from afc_mj.description import PlantError
-from afc_mj.wheel import WheelParameters, WheelPlant
+from afc_mj import paper
+from afc_mj.physics.build import build_plant
+from afc_mj.physics.mjcf import model_path
+from afc_mj.physics.wheel import WheelParameters
+from afc_mj.run.commands import bundled_plant
+from afc_mj.specs import InitialState, SpecError, load_plant
+from afc_mj.tasks import Task
 
 PARAMS = WheelParameters()
 WEIGHT = PARAMS.m * 9.81  # N, m g = 19.62 N: the normal force of the paper's wheel
@@ -28,18 +37,32 @@ WEIGHT = PARAMS.m * 9.81  # N, m g = 19.62 N: the normal force of the paper's wh
 # |d| <= 1 (N or N m); about 3x the largest velocities and torques of the Case 6/7 runs
 # after their first 0.1 s, so the O(h) error terms are exercised harder than in the runs.
 N_STATES = 60
-# Steps with the same (tau, d) before the measured step. reset(qd=...) puts the velocity on
-# the rolling direction of the *current* heading, while MuJoCo's steady state lags it by one
-# step (its rows use the contact frame at the start of the step). The first step after
+# Steps with the same (tau, d) before the measured step. reset() puts the velocity on the
+# rolling direction of the *current* heading (qd = R(q) zd from the task's zd), while
+# MuJoCo's steady state lags it by one step (its rows use the contact frame at the start of
+# the step). The first step after
 # reset therefore lacks the centripetal part m thetad phid of lambda (measured: lambda error
 # = 1.000 m thetad phid to 3 digits over 30 states); after 3 steps the errors sit at their
 # steady O(h) level (thetadd error ratio 0.81 -> 0.57 -> 0.58 at 3, 5, 20 steps). 5 is used.
 SETTLE_STEPS = 5
 
 
+@pytest.fixture(scope="module")
+def spec():
+    return bundled_plant("wheel")
+
+
 @pytest.fixture
-def plant() -> WheelPlant:
-    return WheelPlant()
+def plant(spec):
+    return build_plant(spec)
+
+
+def _task(z=None, zd=None) -> Task:
+    """Example 2's task started at the free state ``z = (theta, phi)``, ``zd`` (None: the
+    keyframe's); the plant keeps the keyframe's x = y = 0 and sets ``qd = R(q) zd``."""
+    z = None if z is None else tuple(float(v) for v in z)
+    zd = None if zd is None else tuple(float(v) for v in zd)
+    return Task(dataclasses.replace(paper.EXAMPLE2_TASK, initial=InitialState(q=z, qd=zd)))
 
 
 def _rolling_state(rng: np.random.Generator):
@@ -50,33 +73,73 @@ def _rolling_state(rng: np.random.Generator):
     return q, qd, rng.uniform(-5, 5, size=2), rng.uniform(-1, 1, size=4)
 
 
+def _normal_force(plant) -> float:
+    return float(plant.readings()["normal_force"][0])  # one contact pair
+
+
 class TestStructure:
-    """Names, coordinate order and actuator wiring of ``WheelPlant``."""
+    """Names, coordinate order and actuator wiring of the wheel plant."""
 
     def test_named_elements_resolve(self, plant):
         model = plant.model
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in plant.joint_ids]
         assert names == ["x", "y", "theta", "phi"]
         assert plant.n == 4
+        np.testing.assert_array_equal(plant.free, [2, 3])  # z = [theta, phi]
         for name, joint in (("tau1", "theta"), ("tau2", "phi")):
             a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
             assert a in plant.actuator_ids
             assert model.actuator_trnid[a, 0] == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
             assert model.actuator_gear[a, 0] == 1.0  # ctrl is the joint torque in N m
-        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, plant.wheel_geom) == "wheel"
-        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, plant.ground_geom) == "ground"
+        # R^T B = I: tau1 drives theta, tau2 drives phi, nothing else.
+        np.testing.assert_array_equal(plant.B, [[0, 0], [0, 0], [1, 0], [0, 1]])
+        np.testing.assert_array_equal(plant.RtB_inv, np.eye(2))
+        ((wheel, ground),) = plant.pairs
+        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, wheel) == "wheel"
+        assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, ground) == "ground"
         assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_KEY, plant.keyframe) == "initial"
         assert plant.timestep == plant.control_dt == 1e-3
+        assert plant.n_rows == 2
         assert np.all(np.isnan(plant.multiplier))  # no step taken yet
+        obs = plant.reset(_task())
+        assert obs.lam.shape == (2,) and np.all(np.isnan(obs.lam))
 
-    def test_missing_geom_is_named(self):
-        from afc_mj.plant import model_path
-        xml = model_path("wheel.xml").read_text().replace('name="ground"', 'name="floor"')
-        with pytest.raises(PlantError, match="contacts.pairs: wheel.xml has no geom named 'ground'"):
-            WheelPlant(mujoco.MjModel.from_xml_string(xml))
+    def test_missing_geom_in_the_mjcf_is_named(self, spec, tmp_path):
+        xml = model_path("wheel.xml").read_text()
+        assert xml.count('name="ground"') == 1
+        path = tmp_path / "wheel.xml"
+        path.write_text(xml.replace('name="ground"', 'name="floor"'))
+        with pytest.raises(SpecError, match=r"plant\.contacts\.pairs: wheel\.xml has no geom named "
+                                            r"'ground'") as err:
+            build_plant(dataclasses.replace(spec, mjcf=path))
+        assert str(err.value).startswith(f"{spec.source}: ")
+
+    def test_missing_geom_in_the_toml_is_named(self, tmp_path):
+        text = model_path("wheel.toml").read_text()
+        assert 'pairs = [["wheel", "ground"]]' in text
+        text = text.replace('pairs = [["wheel", "ground"]]', 'pairs = [["wheel", "floor"]]')
+        text = text.replace('mjcf = "wheel.xml"', f'mjcf = "{model_path("wheel.xml")}"')
+        path = tmp_path / "wheel_floor.toml"
+        path.write_text(text)
+        with pytest.raises(SpecError) as err:
+            build_plant(load_plant(path))
+        assert str(err.value) == f"{path}: plant.contacts.pairs: wheel.xml has no geom named 'floor'"
+
+    @pytest.mark.parametrize("control_dt", [0.0025, 0.0005], ids=["2.5_steps", "0.5_steps"])
+    def test_control_period_not_a_multiple(self, spec, control_dt):
+        with pytest.raises(SpecError, match=rf"plant\.control_dt: .*{control_dt} s.*0\.001 s"):
+            build_plant(dataclasses.replace(spec, control_dt=control_dt))
+
+    def test_control_period_integer_multiple(self, spec):
+        plant = build_plant(dataclasses.replace(spec, control_dt=0.002))
+        assert plant.substeps == 2
+        plant.reset(_task())
+        obs = plant.step(np.array([1.0, 0.0]), np.zeros(4))
+        np.testing.assert_allclose([plant.data.time, plant.time, obs.t], [0.002] * 3, atol=1e-15)
+        assert plant.qd[2] > 0  # the torque was applied over the period
 
     def test_keyframe_rests_on_ground(self, plant):
-        plant.reset()
+        plant.reset(Task(paper.EXAMPLE2_TASK))
         z0 = float(plant.data.qpos[2])
         for _ in range(300):
             plant.step(np.zeros(2), np.zeros(4))
@@ -85,13 +148,15 @@ class TestStructure:
         np.testing.assert_allclose(plant.q, 0.0, rtol=0, atol=1e-12)
         assert abs(plant.data.qpos[2] - z0) < 1e-12
         # Measured N - m g = 1.96e-8 N: the 2e-9 kg of carriage_z + fork also rest on the wheel.
-        assert plant.contact_force()[1] == pytest.approx(WEIGHT, abs=1e-7)
+        assert _normal_force(plant) == pytest.approx(WEIGHT, abs=1e-7)
+        assert plant.fault() is None
 
     @pytest.mark.parametrize("phi0", [0.0, np.pi / 2, 3 * np.pi / 4],
                              ids=["phi=0", "phi=pi/2", "phi=3pi/4"])
     def test_positive_thetad_rolls_along_heading(self, plant, phi0):
         tau1, steps = 1.0, 300
-        plant.reset(q=[0.0, 0.0, 0.0, phi0])
+        plant.reset(_task(z=(0.0, phi0)))
+        np.testing.assert_array_equal(plant.q, [0.0, 0.0, 0.0, phi0])
         for _ in range(steps):
             plant.step(np.array([tau1, 0.0]), np.zeros(4))
         x, y, theta, phi = plant.q
@@ -109,7 +174,7 @@ class TestStructure:
         assert phi == pytest.approx(phi0, abs=1e-12)  # tau1 exerts no torque about the vertical
 
     def test_positive_tau2_turns_heading_in_place(self, plant):
-        plant.reset()
+        plant.reset(Task(paper.EXAMPLE2_TASK))
         for _ in range(300):
             plant.step(np.array([0.0, 1.0]), np.zeros(4))
         # phi = tau2 / I_phi T^2 / 2 (measured 0.04515 vs 0.045, the 1/N of the step sum).
@@ -140,22 +205,27 @@ class TestMassMatrix:
 
 
 @pytest.fixture(scope="module")
-def one_step():
+def one_step(spec):
     """Measured vs predicted quantities of one step from ``N_STATES`` rolling states."""
-    plant = WheelPlant()
+    plant = build_plant(spec)
     h = plant.timestep
     rng = np.random.default_rng(20240607)
     out = {k: [] for k in ("zdd_meas", "zdd_pred", "qacc", "lam_meas", "lam_pred", "qd0",
-                           "normal", "ratio", "slip", "tau", "d")}
+                           "normal", "ratio", "slip", "tau", "d", "reset_q", "reset_qd",
+                           "want_q", "want_qd")}
     for _ in range(N_STATES):
         q, qd, tau, d = _rolling_state(rng)
-        plant.reset(q=q, qd=qd)
+        plant.reset(_task(z=q[2:], zd=qd[2:]))
+        out["reset_q"].append(plant.q.copy())
+        out["reset_qd"].append(plant.qd.copy())
+        out["want_q"].append(np.array([0.0, 0.0, *q[2:]]))  # x, y: the keyframe's
+        out["want_qd"].append(qd)
         for _ in range(SETTLE_STEPS):
             plant.step(tau, d)
         q0, qd0 = plant.q.copy(), plant.qd.copy()
         plant.step(tau, d)
         zdd = PARAMS.reduced_acceleration(q0, tau, d)
-        r = plant.readings(plant.time - h)
+        r = plant.readings()
         out["zdd_meas"].append((plant.qd[2:] - qd0[2:]) / h)
         out["qacc"].append(plant.data.qacc[plant.vadr[2:]].copy())
         out["zdd_pred"].append(zdd)
@@ -171,7 +241,14 @@ def one_step():
 
 
 class TestOneStepMatchesReducedModel:
-    """One ``WheelPlant.step(tau, d)`` from a rolling state against (41) and (12)."""
+    """One ``plant.step(tau, d)`` from a rolling state against (41) and (12)."""
+
+    def test_reset_puts_the_state_on_the_rolling_manifold(self, one_step):
+        # The task gives z = (theta, phi) and zd; the plant keeps the keyframe's x = y = 0 (the
+        # plane is homogeneous) and completes the velocity as qd = R(q) zd, i.e.
+        # xd = thetad cos phi, yd = thetad sin phi (rounding of MuJoCo's contact Jacobian).
+        np.testing.assert_allclose(one_step["reset_q"], one_step["want_q"], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(one_step["reset_qd"], one_step["want_qd"], rtol=0, atol=1e-12)
 
     def test_sample_stays_inside_friction_cone(self, one_step):
         # Precondition of the comparison: the wheel sticks (measured max ratio 0.41 < 1),
@@ -234,19 +311,59 @@ class TestOneStepMatchesReducedModel:
         assert np.all(one_step["slip"] <= 1.25 * lag + 1e-6)
 
 
-@pytest.fixture(scope="module")
-def closed_loop():
-    cache: dict = {}
+def _paper_disturbance_example1(t: float) -> tuple[float, float]:
+    """Example 1's d(t) as printed in the paper, written out independently of afc_mj.paper:
+    d1 = 0.5, d2 = 0.25 for 0 <= t < pi; d1 = 0, d2 = -0.25 for pi <= t < 2 pi; period 2 pi."""
+    half = math.floor(t / math.pi)  # 0, 1, 2, ...: index of the half-period containing t
+    return (0.5, 0.25) if half % 2 == 0 else (0.0, -0.25)
 
-    def run(name: str):
-        # 5 s covers the initial transient (peak friction ratio at t < 0.3 s) and the first
-        # disturbance switch at t = pi; the slip depends only on thetad phid, which is largest
-        # in the transient. ~0.6 s of wall time per run.
-        if name not in cache:
-            cache[name] = example2.simulate(name, duration=5.0)
-        return cache[name]
 
-    return run
+def _check_example2_disturbance(t: float, d: np.ndarray) -> None:
+    """Example 2: d1, d2 as in Example 1, d3 = -d2, d4 = -d1 (on q = [x, y, theta, phi])."""
+    d1, d2 = _paper_disturbance_example1(t)
+    assert d.shape == (4,)
+    np.testing.assert_array_equal(d[:2], [d1, d2], err_msg=f"t = {t}")
+    assert d[2] == -d[1] and d[3] == -d[0], (t, d)
+    np.testing.assert_array_equal(d, [d1, d2, -d2, -d1], err_msg=f"t = {t}")
+
+
+class TestDisturbance:
+    """Example 2's square waves: the halves and signs of Example 1 on x, y, mirrored on theta, phi."""
+
+    @pytest.mark.parametrize(
+        "t", [0.0, 1e-9, 1.0, math.pi - 1e-9, math.pi, math.pi + 1e-9, 4.5, 2 * math.pi - 1e-9,
+              2 * math.pi, 2 * math.pi + 1e-9, 3 * math.pi - 1e-9, 3 * math.pi + 1e-9, 17.0, 19.9])
+    def test_halves_and_signs(self, t):
+        _check_example2_disturbance(t, Task(paper.EXAMPLE2_TASK).disturbance(t))
+
+    def test_explicit_values_around_the_switches(self):
+        task = Task(paper.EXAMPLE2_TASK)
+        high, low = [0.5, 0.25, -0.25, -0.5], [0.0, -0.25, 0.25, 0.0]
+        for t in (0.0, math.pi - 1e-9, 2 * math.pi, 2 * math.pi + 1e-9):
+            np.testing.assert_array_equal(task.disturbance(t), high, err_msg=f"t = {t}")
+        for t in (math.pi, math.pi + 1e-9, 2 * math.pi - 1e-9):
+            np.testing.assert_array_equal(task.disturbance(t), low, err_msg=f"t = {t}")
+
+    def test_every_control_step_matches_the_paper(self):
+        task = Task(paper.EXAMPLE2_TASK)
+        for k in range(20001):  # t_k = k dt over the paper's 20 s
+            t = k * 1e-3
+            _check_example2_disturbance(t, task.disturbance(t))
+
+    def test_the_run_applies_it(self, case_run):
+        # The closed loop records the d it applied at each row's t: the same square waves.
+        rec = case_run("case7_fuzzy", 5.0)
+        assert rec["t"][-1] > math.pi  # the first switch is inside the run
+        for t, d in zip(rec["t"], rec["d"], strict=True):
+            _check_example2_disturbance(float(t), d)
+
+
+@pytest.fixture
+def closed_loop(case_run):
+    # 5 s covers the initial transient (peak friction ratio at t < 0.3 s) and the first
+    # disturbance switch at t = pi; the slip depends only on thetad phid, which is largest
+    # in the transient. ~0.6 s of wall time per run (session-cached by conftest's case_run).
+    return lambda name: case_run(name, 5.0)
 
 
 @pytest.mark.parametrize("case", ["case7_fuzzy", "case6_fuzzy"], ids=["case7", "case6"])

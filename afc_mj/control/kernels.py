@@ -37,6 +37,8 @@ import math
 
 from numba import njit
 
+from .projection import ON_SPHERE
+
 # Membership shape codes (column 0 of a sets table).
 SIGMOID = 0
 GAUSSIAN = 1
@@ -286,7 +288,8 @@ def arm_regressor(par, q1, qd1, zeta1, zeta2, Y):
 
 @njit(cache=True)
 def dense_apply(Y, theta, out):
-    """``out = Y theta`` for a dense ``Y`` ``(rows, cols)``, sequential sums."""
+    """``out = Y theta`` (the ``Y theta`` term of (23)/(48)) for a dense classical regressor
+    ``Y`` ``(rows, cols)``; sequential sums. ``out`` ``(rows,)`` in generalized-force units."""
     for i in range(Y.shape[0]):
         s = 0.0
         for j in range(Y.shape[1]):
@@ -296,7 +299,8 @@ def dense_apply(Y, theta, out):
 
 @njit(cache=True)
 def dense_apply_transpose(Y, v, grad):
-    """``grad = Y^T v`` for a dense ``Y`` ``(rows, cols)``, sequential sums."""
+    """``grad = Y^T v`` (the update direction of (22)/(35)/(47) before ``-gamma``) for a dense
+    ``Y`` ``(rows, cols)``; sequential sums. ``grad`` ``(cols,)``."""
     for j in range(Y.shape[1]):
         s = 0.0
         for i in range(Y.shape[0]):
@@ -389,7 +393,7 @@ def hard_rate(theta, raw, bound, out):
     for j in range(theta.shape[0]):
         norm_sq += theta[j] * theta[j]
         outward += raw[j] * theta[j]
-    if norm_sq < bound or outward <= 0.0:
+    if norm_sq < bound * ON_SPHERE or outward <= 0.0:
         for j in range(theta.shape[0]):
             out[j] = raw[j]
         return False

@@ -24,6 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
+ON_SPHERE = 1.0 - 1e-12  # relative margin of ||theta||^2 = M in the hard projection (22)
+
+
 @dataclass(frozen=True)
 class SmoothProjection:
     """Smoothed projection law (35). ``bound`` is M_theta, ``delta`` the boundary layer width."""
@@ -72,7 +75,10 @@ class HardProjection:
         """``thetadot`` of (22): the raw update, minus its radial part on the sphere when outward."""
         norm_sq = float(theta @ theta)
         outward = float(raw @ theta)
-        if norm_sq < self.bound or outward <= 0.0:
+        # After an Euler step is rescaled onto the sphere, ||theta||^2 sits within a few ulps
+        # of M; ON_SPHERE counts those as on it, so the branch never hangs on the last bit of
+        # a dot product (the compiled kernels sum in another order).
+        if norm_sq < self.bound * ON_SPHERE or outward <= 0.0:
             return raw, False
         return raw - (outward / norm_sq) * theta, True
 

@@ -128,6 +128,10 @@ class HolonomicPlant(MjPlant):
                        "length_squared" else dphi_dot)
         return rate
 
+    @property
+    def _hook_substeps(self) -> bool:
+        return self._moving()
+
     def before_substep(self, t_next: float) -> None:
         if self._moving():
             self.model.eq_data[self.eq_ids[0], 0] = self.target(t_next) - self._value_adr[0][2]
@@ -212,6 +216,11 @@ class HolonomicPlant(MjPlant):
 
     def _after_reset(self) -> None:
         self._find_rows()
+        # Equality rows come first in efc_* and keep their place while the equalities stay
+        # active (the plant never toggles them), so they are found once per reset.
+        self._row_slice = (slice(int(self._rows[0]), int(self._rows[-1]) + 1)
+                           if np.array_equal(self._rows, np.arange(self._rows[0],
+                                                                   self._rows[-1] + 1)) else None)
         self._measured = False
         self._fault = self._refresh_geometry(0.0)
         if self._fault is not None:
@@ -252,13 +261,6 @@ class HolonomicPlant(MjPlant):
             return Fault(t, "singular_partition", str(err))
         return None
 
-    def _rows_valid(self) -> bool:
-        d = self.data
-        rows = self._rows
-        return (rows.size > 0 and rows[-1] < d.nefc
-                and bool(np.all(d.efc_type[rows] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)))
-                and bool(np.all(d.efc_id[rows] == self._row_eq)))
-
     # --- stepping ------------------------------------------------------------------------------
 
     def _apply(self, tau: np.ndarray, d: np.ndarray) -> None:
@@ -266,13 +268,12 @@ class HolonomicPlant(MjPlant):
 
     def _measure(self) -> None:
         dd = self.data
-        if not self._rows_valid():  # rows of the state at the start of the last MuJoCo step
-            self._find_rows()
+        rows = self._rows if self._row_slice is None else self._row_slice
         s = self._scale()
-        force = dd.efc_force[self._rows].copy()
+        force = dd.efc_force[rows].copy()  # efc_* are views of MuJoCo's arena
         t = self.time - self.control_dt
         self._cache = {"lambda_newton": force, "lambda": force / s,
-                       "jqd": s * dd.efc_vel[self._rows]}
+                       "jqd": s * dd.efc_vel[rows]}
         h = self.spec.holonomic
         if self._moving() or h.units == "length_squared":
             vals = np.array([self._value(k) for k in range(len(self.eq_ids))])
@@ -280,7 +281,7 @@ class HolonomicPlant(MjPlant):
             self._cache["violation"] = vals - targets
             self._cache["phi"] = vals**2 - targets**2 if h.units == "length_squared" else vals - targets
         else:
-            self._cache["violation"] = dd.efc_pos[self._rows].copy()
+            self._cache["violation"] = dd.efc_pos[rows].copy()
             self._cache["phi"] = self._cache["violation"]
         self._measured = True
         if h.geometry == "measured":
@@ -297,11 +298,12 @@ class HolonomicPlant(MjPlant):
         return {k: v for k, v in self._cache.items() if k != "lambda"}
 
     def jacobian(self) -> np.ndarray:
-        """``J(q)`` (n_rows x n) in the spec's units at the current state."""
+        """``J(q)`` (n_rows x n) in the spec's units at the last geometry refresh: every step
+        with ``geometry = "measured"``, else the reset (the observations' nominal J)."""
         return self._J
 
     def L(self) -> np.ndarray:
-        """``L(q1)`` (n x kappa) of (8) at the current state."""
+        """``L(q1)`` (n x kappa) of (8), refreshed as :meth:`jacobian`."""
         return self._L
 
     def geometry(self) -> dict[str, np.ndarray]:

@@ -11,6 +11,8 @@ constraint: :class:`afc_mj.physics.holonomic.HolonomicPlant`,
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -139,7 +141,8 @@ class MjPlant:
         self._reset_data()
         self._initial_state(task)
         mujoco.mj_forward(self.model, self.data)
-        self._warn0 = [int(self.data.warning[w].number) for w in _BAD_WARNINGS]
+        self._warn_counts = self.data.warning.number  # a live view of MuJoCo's counters
+        self._warn0 = [int(self._warn_counts[w]) for w in _BAD_WARNINGS]
         self._after_reset()
         return self.observe()
 
@@ -165,9 +168,12 @@ class MjPlant:
     def step(self, tau: np.ndarray, d: np.ndarray) -> Observation:
         """Hold ``tau`` and the disturbance ``d`` (``(n,)``, on ``q``) for one control period."""
         self._apply(tau, d)
-        for _ in range(self.substeps):
-            self.before_substep(self.data.time + self.timestep)
-            mujoco.mj_step(self.model, self.data)
+        if self._hook_substeps:
+            for _ in range(self.substeps):
+                self.before_substep(self.data.time + self.timestep)
+                mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, self.substeps)
         self._steps += 1
         self.time = self._steps * self.control_dt
         self._fault = self._check(self.time - self.control_dt)
@@ -178,13 +184,19 @@ class MjPlant:
     def _measure(self) -> None:
         """Hook: read lambda and the geometry after a step."""
 
+    @property
+    def _hook_substeps(self) -> bool:
+        """Whether :meth:`before_substep` must run before every MuJoCo step."""
+        return False
+
     def _check(self, t: float) -> Fault | None:
-        warn = self.data.warning
+        warn = self._warn_counts
         for w, n0 in zip(_BAD_WARNINGS, self._warn0, strict=True):
-            if int(warn[w].number) != n0:
+            if warn[w] != n0:
                 return Fault(t, "mujoco_warning", f"MuJoCo rejected the state or controls "
                              f"({mujoco.mjtWarning(w).name}: it would reset or zero them)")
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+        # A sum is finite only if every term is (a huge finite state overflowing is a fault too).
+        if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()):
             return Fault(t, "nonfinite_state", "qpos or qvel is not finite")
         return None
 
