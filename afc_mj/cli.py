@@ -17,6 +17,7 @@ from . import __version__, paper
 from .physics.mjcf import bundled_plants
 from .run import commands
 from .run.loop import RunFailed
+from .control.build import ENGINES
 from .specs.controller import LAWS
 from .specs.errors import SpecError
 
@@ -61,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="skip the figures")
     run.add_argument("--jobs", type=_positive_int, default=None,
                      help="runs in parallel processes (default: number of CPUs)")
+    run.add_argument("--engine", choices=ENGINES, default="compiled",
+                     help="compiled (numba kernels, default) or reference (the numpy laws)")
     return parser
 
 
@@ -91,13 +94,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.plant is not None:
             plant, task, controllers = commands.plant_specs(args.plant, args.task, args.controller)
             commands.run_plant(plant, task, controllers, args.out, duration=args.duration,
-                               plots=not args.no_plots, jobs=args.jobs)
+                               plots=not args.no_plots, jobs=args.jobs, engine=args.engine)
         elif args.name == "paper":
             commands.run_paper(args.out, duration=args.duration, plots=not args.no_plots,
-                               jobs=args.jobs)
+                               jobs=args.jobs, engine=args.engine)
         elif args.name in paper.EXAMPLES:
             commands.run_example(args.name, args.out, duration=args.duration,
-                                 plots=not args.no_plots, jobs=args.jobs)
+                                 plots=not args.no_plots, jobs=args.jobs, engine=args.engine)
         else:
             known = ", ".join([*paper.EXAMPLES, "paper"])
             raise SpecError(f"unknown experiment {args.name!r}; known: {known}")

@@ -141,12 +141,29 @@ def available_laws(plant: PlantSpec) -> list[str]:
     return [law for law in ("fuzzy", "pd", "regressor") if law != "regressor" or plant.regressor]
 
 
-def build_controller(plant, task: TaskSpec, spec: ControllerSpec):
-    """The reference (numpy) controller of ``spec`` for a built ``plant`` and ``task``.
+ENGINES = ("compiled", "reference")
+
+
+def build_controller(plant, task: TaskSpec, spec: ControllerSpec, *, engine: str = "compiled"):
+    """The controller of ``spec`` for a built ``plant`` and ``task``.
 
     ``plant`` is a built plant (:func:`afc_mj.physics.build.build_plant`): its ``info``
-    gives the sizes, ``free_index``, the control period and ``B``.
+    gives the sizes, ``free_index``, the control period and ``B``. ``engine``:
+    ``"reference"`` is the readable numpy law of :mod:`afc_mj.control.laws`; ``"compiled"``
+    (default) the same law on the numba kernels (:mod:`afc_mj.control.compiled`), equal to
+    it up to summation order.
     """
+    if engine not in ENGINES:
+        raise SpecError(f"{engine}: --engine: expected one of {', '.join(ENGINES)}")
+    ctrl = _reference_controller(plant, task, spec)
+    if engine == "compiled":
+        from .compiled import compile_controller
+
+        return compile_controller(ctrl)
+    return ctrl
+
+
+def _reference_controller(plant, task: TaskSpec, spec: ControllerSpec):
     info = plant.info
     approximator = make_approximator(plant, task, spec)
     if plant.spec.kind == "holonomic":

@@ -43,9 +43,10 @@ def case_run(name: str, *, task: TaskSpec | None = None,
 
 
 def simulate_case(name: str, *, duration: float | None = None, task: TaskSpec | None = None,
-                  controller: ControllerSpec | None = None):
+                  controller: ControllerSpec | None = None, engine: str = "compiled"):
     """Simulate the paper's case ``name`` (see :func:`case_run`); the recording."""
-    return simulate(case_run(name, task=task, controller=controller), duration=duration)
+    return simulate(case_run(name, task=task, controller=controller), duration=duration,
+                    engine=engine)
 
 
 def paper_runs(example: str) -> list[RunSpec]:
@@ -60,13 +61,15 @@ def paper_runs(example: str) -> list[RunSpec]:
 
 
 def run_example(name: str, out: str | Path, *, duration: float | None = None, plots: bool = True,
-                jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+                jobs: int | None = None, report: Reporter | None = stderr_report,
+                engine: str = "compiled") -> list[dict]:
     """Every case of ``name`` (``example1``/``example2``) into ``out/name``; the metrics rows."""
     from ..report.paper_figures import FIGURES
 
     runs = paper_runs(name)
     folder = Path(out) / name
-    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=name)
+    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=name,
+                   engine=engine)
     rows = [run_metrics(recs[r.case]) for r in runs]
     write_table(rows, folder / "metrics")
     if plots:
@@ -77,11 +80,13 @@ def run_example(name: str, out: str | Path, *, duration: float | None = None, pl
 
 
 def run_paper(out: str | Path, *, duration: float | None = None, plots: bool = True,
-              jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+              jobs: int | None = None, report: Reporter | None = stderr_report,
+              engine: str = "compiled") -> list[dict]:
     """Both examples into ``out``, plus the combined table ``out/metrics.{csv,md}``."""
     rows: list[dict] = []
     for name in PAPER:
-        rows += run_example(name, out, duration=duration, plots=plots, jobs=jobs, report=report)
+        rows += run_example(name, out, duration=duration, plots=plots, jobs=jobs, report=report,
+                            engine=engine)
     write_table(rows, Path(out) / "metrics")
     return rows
 
@@ -126,7 +131,8 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
 
 def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec],
               out: str | Path, *, duration: float | None = None, plots: bool = True,
-              jobs: int | None = None, report: Reporter | None = stderr_report) -> list[dict]:
+              jobs: int | None = None, report: Reporter | None = stderr_report,
+              engine: str = "compiled") -> list[dict]:
     """Each controller on ``plant`` under ``task`` into ``out/<plant name>``; the rows."""
     from ..report.plant_figures import figures
 
@@ -136,7 +142,8 @@ def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec
                         f"{labels}; give each a name")
     runs = [RunSpec(plant, task, c, plant.name, c.label) for c in controllers]
     folder = Path(out) / plant.name
-    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=plant.name)
+    recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=plant.name,
+                   engine=engine)
     rows = [run_metrics(recs[r.case]) for r in runs]
     write_table(rows, folder / "metrics")
     if plots:

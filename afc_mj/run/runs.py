@@ -40,26 +40,31 @@ class RunSpec:
 
 
 def simulate(run: RunSpec, *, duration: float | None = None,
-             factory: ControllerFactory = build_controller) -> Recording:
+             factory: ControllerFactory | None = None, engine: str = "compiled") -> Recording:
     """Build the plant, the task and the controller of ``run`` and simulate them.
 
     ``factory(plant, task_spec, controller_spec)`` builds the controller (default: the
-    built-in laws). ``duration`` overrides the task's. Raises
+    built-in laws on ``engine``, ``"compiled"`` or ``"reference"``). ``duration`` overrides
+    the task's. Raises
     :class:`afc_mj.run.loop.RunFailed` on a fault, :class:`afc_mj.specs.SpecError` on specs
     that do not fit together.
     """
     check_against_plant(run.task, run.plant)
     plant = build_plant(run.plant)
-    controller = factory(plant, run.task, run.controller)
+    if factory is None:
+        controller = build_controller(plant, run.task, run.controller, engine=engine)
+    else:
+        controller = factory(plant, run.task, run.controller)
+        engine = "custom"
     meta = {"example": run.example, "case": run.case, "law": run.controller.law,
-            "controller": spec_json(run.controller)}
+            "controller": spec_json(run.controller), "engine": engine}
     return loop.run(plant, controller, Task(run.task), duration=duration, metadata=meta)
 
 
 def _one(args) -> tuple[str, Recording, float]:
-    run, duration = args
+    run, duration, engine = args
     t0 = time.perf_counter()
-    rec = simulate(run, duration=duration)
+    rec = simulate(run, duration=duration, engine=engine)
     return run.case, rec, time.perf_counter() - t0
 
 
@@ -69,14 +74,14 @@ def stderr_report(msg: str) -> None:
 
 def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = None,
             jobs: int | None = None, report: Reporter | None = stderr_report,
-            label: str = "") -> dict[str, Recording]:
+            label: str = "", engine: str = "compiled") -> dict[str, Recording]:
     """Simulate ``runs`` (in ``jobs`` processes), saving ``folder/<case>.npz`` as each ends.
 
     Results do not depend on ``jobs`` (each run is deterministic and independent).
     """
     folder.mkdir(parents=True, exist_ok=True)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(runs)))
-    work = [(r, duration) for r in runs]
+    work = [(r, duration, engine) for r in runs]
     recs: dict[str, Recording] = {}
 
     def finished(case: str, rec: Recording, seconds: float) -> None:
