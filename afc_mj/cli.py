@@ -10,14 +10,17 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import traceback
 from pathlib import Path
 
 from . import __version__, paper
+from .control.build import ENGINES
 from .physics.mjcf import bundled_plants
 from .run import commands
-from .run.loop import RunFailed
-from .control.build import ENGINES
+from .run.output import Manifest
+from .run.runs import WorkerDied
 from .specs.controller import LAWS
 from .specs.errors import SpecError
 
@@ -64,6 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="runs in parallel processes (default: number of CPUs)")
     run.add_argument("--engine", choices=ENGINES, default="compiled",
                      help="compiled (numba kernels, default) or reference (the numpy laws)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace runs made with other specs, and write into a folder afc-mj "
+                          "did not make (see README, 'Output folder')")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     return parser
 
 
@@ -80,7 +87,25 @@ def _list() -> None:
           "supply one), or a .toml file")
 
 
+class Interrupted(BaseException):
+    """SIGTERM (or SIGINT) arrived: stop, leaving complete files and the manifest."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _on_signal(signum, frame):
+    raise Interrupted(signum)
+
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Exit status: 0 done; 1 a run failed (a plant fault; the others completed, see
+    ``run.json``) or a worker died; 2 bad input (one line naming the file and field);
+    130 / 143 interrupted by SIGINT / SIGTERM (rerun the same command to finish)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "list":
@@ -90,25 +115,49 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give either an experiment NAME or --plant PLANT")
     if args.plant is None and (args.task is not None or args.controller is not None):
         parser.error("--task and --controller go with --plant (the paper's experiments fix both)")
+    manifest = None
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
+        if args.plant is None and args.name != "paper" and args.name not in paper.EXAMPLES:
+            known = ", ".join([*paper.EXAMPLES, "paper"])
+            raise SpecError(f"{args.name}: NAME: unknown experiment; known: {known}")
         if args.plant is not None:
             plant, task, controllers = commands.plant_specs(args.plant, args.task, args.controller)
-            commands.run_plant(plant, task, controllers, args.out, duration=args.duration,
-                               plots=not args.no_plots, jobs=args.jobs, engine=args.engine)
+        command = ["afc-mj", *(sys.argv[1:] if argv is None else argv)]
+        manifest = Manifest(args.out, overwrite=args.overwrite, command=command)
+        common = dict(duration=args.duration, plots=not args.no_plots, jobs=args.jobs,
+                      engine=args.engine, manifest=manifest)
+        if args.plant is not None:
+            rows = commands.run_plant(plant, task, controllers, args.out, **common)
         elif args.name == "paper":
-            commands.run_paper(args.out, duration=args.duration, plots=not args.no_plots,
-                               jobs=args.jobs, engine=args.engine)
-        elif args.name in paper.EXAMPLES:
-            commands.run_example(args.name, args.out, duration=args.duration,
-                                 plots=not args.no_plots, jobs=args.jobs, engine=args.engine)
+            rows = commands.run_paper(args.out, **common)
         else:
-            known = ", ".join([*paper.EXAMPLES, "paper"])
-            raise SpecError(f"unknown experiment {args.name!r}; known: {known}")
-    except (SpecError, RunFailed) as err:
+            rows = commands.run_example(args.name, args.out, **common)
+        failed = [f"{r['example']}/{r['case']}" for r in rows if r["status"] != "complete"]
+        manifest.finish("failed" if failed else "complete",
+                        f"failed runs: {', '.join(failed)}" if failed else None)
+        if failed:
+            print(f"afc-mj: error: {len(failed)} run(s) failed: {', '.join(failed)} (recordings "
+                  f"up to the fault and the causes in {args.out / 'run.json'})", file=sys.stderr)
+            return EXIT_RUN_FAILED
+    except Interrupted as sig:
+        if manifest is not None:
+            manifest.finish("interrupted", sig.args[0])
+        print(f"afc-mj: interrupted by {sig.args[0]}; complete files are kept, rerun the same "
+              "command to finish", file=sys.stderr)
+        return 128 + sig.signum
+    except (SpecError, WorkerDied) as err:
+        if manifest is not None:
+            manifest.finish("failed", str(err))
+        if args.debug:
+            traceback.print_exc()
         print(f"afc-mj: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_RUN_FAILED if isinstance(err, WorkerDied) else EXIT_BAD_INPUT
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     print(f"results in {args.out}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

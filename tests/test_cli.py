@@ -23,7 +23,7 @@ def test_list_names_every_experiment_and_case(capsys):
 def test_unknown_name_is_a_one_line_error(capsys, tmp_path):
     assert cli.main(["run", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("afc-mj: error: unknown experiment 'nope'; known: example1")
+    assert err.startswith("afc-mj: error: nope: NAME: unknown experiment; known: example1")
     assert "\n" not in err
 
 
@@ -121,8 +121,8 @@ def test_a_folder_named_like_a_bundled_plant_does_not_shadow_it(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     (tmp_path / "wheel").mkdir()
     assert cli.main(["run", "--plant", "wheel", "--controller", "pd", "--duration", "0.01",
-                     "--no-plots", "--out", "."]) == 0
-    assert (tmp_path / "wheel" / "pd.npz").is_file()
+                     "--no-plots", "--out", "out"]) == 0
+    assert (tmp_path / "out" / "wheel" / "pd.npz").is_file()
 
 
 def test_figures_are_written(tmp_path):

@@ -46,6 +46,9 @@ def _need_bound(spec: ControllerSpec, group: str, plant: PlantSpec) -> float:
 def _two_link_arm(plant, spec: ControllerSpec):
     from ..physics.arm import two_link_constants  # measured from the MJCF at build time
 
+    if plant.spec.kind != "holonomic" or plant.n != 2:
+        raise spec_error(plant.spec.source, "plant.regressor", "'two_link_arm' fits a holonomic "
+                         f"plant with 2 joints; {plant.spec.name!r} has {plant.n}")
     c = two_link_constants(plant)
     return ArmRegressor(l1=c["l1"], l2=c["l2"], q2_star=c["q2_star"], g=c["g"],
                         gamma=spec.adaptation.gamma,
@@ -53,6 +56,9 @@ def _two_link_arm(plant, spec: ControllerSpec):
 
 
 def _diagonal_inertia(plant, spec: ControllerSpec):
+    if plant.spec.kind != "nonholonomic":
+        raise spec_error(plant.spec.source, "plant.regressor", "'diagonal_inertia' fits a "
+                         f"nonholonomic plant; {plant.spec.name!r} is holonomic")
     return DiagonalInertiaRegressor(n_free=plant.info.kappa, gamma=spec.adaptation.gamma,
                                     projection=_projection(spec, _need_bound(spec, "inertia",
                                                                              plant.spec)))
@@ -118,10 +124,16 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
     holonomic = pspec.kind == "holonomic"
     suffix = "L" if holonomic else "R"
     a = spec.adaptation
-    letters = ("M", "C", "G") if holonomic else ("M", "C") + (("G",) if a.bound("GR") else ())
+    gravity = a.bound("GR") is not None or (a.bound("Theta") is not None and holonomic)
+    letters = ("M", "C", "G") if holonomic else ("M", "C") + (("G",) if gravity else ())
     position, velocity = fuzzy_inputs(pspec, task, spec)
     joint = None
     if a.bound("Theta") is not None:
+        per_block = [g for g, _ in a.bounds if g[:1] in "MCG" and len(g) == 2]
+        if per_block:
+            raise spec_error(spec.source, "controller.adaptation.bounds", f"give either Theta "
+                             f"(one group over all weights) or per-block bounds, not both "
+                             f"(Theta and {per_block})")
         joint = BlockSpec(a.gamma, _projection(spec, a.bound("Theta")))
         blocks = {b: joint for b in letters}
     else:

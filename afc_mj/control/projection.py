@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 ON_SPHERE = 1.0 - 1e-12  # relative margin of ||theta||^2 = M in the hard projection (22)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mujoco
 
+from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from .holonomic import HolonomicPlant
 from .rolling import NonholonomicPlant
@@ -15,6 +16,11 @@ def build_plant(spec: PlantSpec, *, model: mujoco.MjModel | None = None, check: 
     ``check`` verifies that the keyframe lies on the constraint (holonomic) or rolls without
     slipping (nonholonomic); failures raise :class:`afc_mj.specs.SpecError`.
     """
+    from ..control.build import REGRESSORS
+
+    if spec.regressor is not None and spec.regressor not in REGRESSORS:
+        raise SpecError(f"{spec.source}: plant.regressor: unknown regressor {spec.regressor!r}; "
+                        f"known: {', '.join(REGRESSORS)}")
     cls = HolonomicPlant if spec.kind == "holonomic" else NonholonomicPlant
     plant = cls(spec, model)
     if check:

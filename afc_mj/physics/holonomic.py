@@ -67,7 +67,7 @@ class HolonomicPlant(MjPlant):
         self._value_adr = [self._value_source(e) for e in self.eq_ids]
         if h.targets is not None:  # the spec's targets replace the MJCF's polycoef[0]
             for k, e in enumerate(self.eq_ids):
-                if self._value_adr[k] is None:
+                if self._value_adr[k] is None or m.eq_obj2id[e] >= 0:
                     raise self._fail("plant.constraint.targets", "targets need one-object tendon "
                                      "or joint equalities")
                 m.eq_data[e, 0] = h.targets[k] - self._value_adr[k][2]
@@ -145,7 +145,7 @@ class HolonomicPlant(MjPlant):
                             f"{self.n_rows} constraint row(s): give one desired multiplier per "
                             f"row, got {None if lam_d is None else len(lam_d)}")
         if task.surface_moves:
-            if self.n_rows != 1 or self._value_adr[0] is None:
+            if self.n_rows != 1 or self._value_adr[0] is None or self.model.eq_obj2id[self.eq_ids[0]] >= 0:
                 raise SpecError(f"{task.spec.source}: task.surface: only a one-row tendon or "
                                 f"joint equality can be perturbed; plant {self.spec.name!r} has "
                                 f"{self.n_rows} rows")
@@ -197,7 +197,6 @@ class HolonomicPlant(MjPlant):
         self._reset_data()
         if self.spec.holonomic.project_initial:
             self._project(self.spec.source, "plant.keyframe")
-            self._complete_velocity()
         mujoco.mj_forward(self.model, self.data)
         self._find_rows()
         res = np.abs(self.data.efc_pos[self._rows]).max()
@@ -238,7 +237,10 @@ class HolonomicPlant(MjPlant):
                                & (d.efc_id == e))
             if r.size != _EQ_ROWS[int(self.model.eq_type[e])]:
                 raise self._fail("plant.constraint.equalities", f"equality {name!r} produced "
-                                 f"{r.size} constraint rows")
+                                 f"{r.size} constraint rows, expected "
+                                 f"{_EQ_ROWS[int(self.model.eq_type[e])]} (MuJoCo drops a row "
+                                 "whose Jacobian is zero: is the state singular, e.g. a "
+                                 "straight arm?)")
             rows.extend(r.tolist())
         self._rows = np.asarray(rows, dtype=int)
         self._row_eq = self.data.efc_id[self._rows].copy()

@@ -12,6 +12,8 @@ Output layout::
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,7 +26,9 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec
 from ..specs.toml import load_controller, load_file, load_plant, load_task
-from .runs import Reporter, RunSpec, run_all, simulate, stderr_report
+from .output import Manifest
+from .recording import Recording
+from .runs import Reporter, RunSpec, _worker_init, run_all, simulate, stderr_report
 
 PAPER = tuple(paper.EXAMPLES)
 
@@ -60,34 +64,63 @@ def paper_runs(example: str) -> list[RunSpec]:
     return runs
 
 
-def run_example(name: str, out: str | Path, *, duration: float | None = None, plots: bool = True,
-                jobs: int | None = None, report: Reporter | None = stderr_report,
-                engine: str = "compiled") -> list[dict]:
-    """Every case of ``name`` (``example1``/``example2``) into ``out/name``; the metrics rows."""
+def _figures_job(args) -> int:
+    """Worker: draw one example's figures from the recordings saved in its folder."""
+    name, folder = args
     from ..report.paper_figures import FIGURES
 
+    recs = {r.case: Recording.load(folder / f"{r.case}.npz") for r in paper_runs(name)}
+    return len(FIGURES[name](recs, folder / "figures"))
+
+
+def _simulate_example(name: str, out: Path, *, duration, jobs, report, engine, manifest):
     runs = paper_runs(name)
-    folder = Path(out) / name
+    folder = out / name
     recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=name,
-                   engine=engine)
+                   engine=engine, manifest=manifest, prefix=f"{name}/")
     rows = [run_metrics(recs[r.case]) for r in runs]
     write_table(rows, folder / "metrics")
+    return rows
+
+
+def _draw(names: list[str], out: Path, jobs: int | None, report) -> None:
+    """The examples' figures, one process per example when there are several."""
+    work = [(n, out / n) for n in names]
+    if len(work) > 1 and (jobs or os.cpu_count() or 1) > 1:
+        with ProcessPoolExecutor(max_workers=min(len(work), jobs or os.cpu_count() or 1),
+                                 initializer=_worker_init) as pool:
+            counts = list(pool.map(_figures_job, work))
+    else:
+        counts = [_figures_job(w) for w in work]
+    if report:
+        for (n, folder), c in zip(work, counts, strict=True):
+            report(f"[{n}] {c} figures in {folder / 'figures'}")
+
+
+def run_example(name: str, out: str | Path, *, duration: float | None = None, plots: bool = True,
+                jobs: int | None = None, report: Reporter | None = stderr_report,
+                engine: str = "compiled", manifest: Manifest | None = None) -> list[dict]:
+    """Every case of ``name`` (``example1``/``example2``) into ``out/name``; the metrics rows."""
+    out = Path(out)
+    rows = _simulate_example(name, out, duration=duration, jobs=jobs, report=report,
+                             engine=engine, manifest=manifest)
     if plots:
-        files = FIGURES[name](recs, folder / "figures")
-        if report:
-            report(f"[{name}] {len(files)} figures in {folder / 'figures'}")
+        _draw([name], out, jobs, report)
     return rows
 
 
 def run_paper(out: str | Path, *, duration: float | None = None, plots: bool = True,
               jobs: int | None = None, report: Reporter | None = stderr_report,
-              engine: str = "compiled") -> list[dict]:
+              engine: str = "compiled", manifest: Manifest | None = None) -> list[dict]:
     """Both examples into ``out``, plus the combined table ``out/metrics.{csv,md}``."""
+    out = Path(out)
     rows: list[dict] = []
     for name in PAPER:
-        rows += run_example(name, out, duration=duration, plots=plots, jobs=jobs, report=report,
-                            engine=engine)
-    write_table(rows, Path(out) / "metrics")
+        rows += _simulate_example(name, out, duration=duration, jobs=jobs, report=report,
+                                  engine=engine, manifest=manifest)
+    write_table(rows, out / "metrics")
+    if plots:
+        _draw(list(PAPER), out, jobs, report)
     return rows
 
 
@@ -132,7 +165,7 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
 def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec],
               out: str | Path, *, duration: float | None = None, plots: bool = True,
               jobs: int | None = None, report: Reporter | None = stderr_report,
-              engine: str = "compiled") -> list[dict]:
+              engine: str = "compiled", manifest: Manifest | None = None) -> list[dict]:
     """Each controller on ``plant`` under ``task`` into ``out/<plant name>``; the rows."""
     from ..report.plant_figures import figures
 
@@ -143,7 +176,7 @@ def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec
     runs = [RunSpec(plant, task, c, plant.name, c.label) for c in controllers]
     folder = Path(out) / plant.name
     recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=plant.name,
-                   engine=engine)
+                   engine=engine, manifest=manifest, prefix=f"{plant.name}/")
     rows = [run_metrics(recs[r.case]) for r in runs]
     write_table(rows, folder / "metrics")
     if plots:

@@ -125,8 +125,11 @@ def spec_json(spec) -> dict[str, Any] | None:
 
 
 def _text(path) -> str | None:
+    path = Path(path)
+    if not path.is_absolute() and path.parts[:1] == ("afc_mj",):  # a module of the package
+        path = Path(__file__).resolve().parents[2] / path
     try:
-        return Path(path).read_text()
+        return path.read_text()
     except (OSError, UnicodeDecodeError):
         return None
 

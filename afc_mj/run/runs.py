@@ -7,11 +7,14 @@ list of them (in parallel processes when asked), saving each recording and retur
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +25,8 @@ from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec, check_against_plant
 from ..tasks import Task
 from . import loop
-from .recording import Recording, spec_json
+from .output import Manifest, check_size, run_hash
+from .recording import Recording, sources, spec_json
 
 Reporter = Callable[[str], None]
 ControllerFactory = Callable[..., object]
@@ -57,44 +61,104 @@ def simulate(run: RunSpec, *, duration: float | None = None,
         controller = factory(plant, run.task, run.controller)
         engine = "custom"
     meta = {"example": run.example, "case": run.case, "law": run.controller.law,
-            "controller": spec_json(run.controller), "engine": engine}
+            "controller": spec_json(run.controller), "engine": engine,
+            "sources": sources(run.plant, run.task, run.controller)}
     return loop.run(plant, controller, Task(run.task), duration=duration, metadata=meta)
 
 
 def _one(args) -> tuple[str, Recording, float]:
+    """Worker: one run; a fault returns the recording up to it (status ``failed``)."""
     run, duration, engine = args
     t0 = time.perf_counter()
-    rec = simulate(run, duration=duration, engine=engine)
+    try:
+        rec = simulate(run, duration=duration, engine=engine)
+    except loop.RunFailed as err:
+        rec = err.recording
     return run.case, rec, time.perf_counter() - t0
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: only the parent handles it (it stops the
+    # workers), so the terminal shows one line, not a traceback per worker. SIGTERM ends a
+    # worker at once (the parent's handler, inherited through fork, is undone).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def stderr_report(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+class WorkerDied(RuntimeError):
+    """A worker process ended without returning its runs (killed, out of memory)."""
+
+
 def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = None,
             jobs: int | None = None, report: Reporter | None = stderr_report,
-            label: str = "", engine: str = "compiled") -> dict[str, Recording]:
+            label: str = "", engine: str = "compiled", manifest: Manifest | None = None,
+            prefix: str = "") -> dict[str, Recording]:
     """Simulate ``runs`` (in ``jobs`` processes), saving ``folder/<case>.npz`` as each ends.
 
-    Results do not depend on ``jobs`` (each run is deterministic and independent).
+    With a ``manifest``, runs it lists as complete with the same specs are read back instead
+    of simulated, and every finished run is recorded in it at once (``prefix`` is the
+    folder's path relative to the manifest's). Results do not depend on ``jobs``. A run that
+    fails (a plant fault) is saved up to the fault and reported; the others go on.
     """
+    for r in runs:
+        check_size(r, duration)
     folder.mkdir(parents=True, exist_ok=True)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(runs)))
-    work = [(r, duration, engine) for r in runs]
+    keys = {r.case: f"{prefix}{r.case}.npz" for r in runs}
+    hashes = {r.case: run_hash(r, duration, engine) for r in runs}
+    reuse = manifest.plan([(keys[c], hashes[c]) for c in keys]) if manifest else set()
     recs: dict[str, Recording] = {}
+    for r in runs:
+        if keys[r.case] in reuse:
+            recs[r.case] = Recording.load(folder / f"{r.case}.npz")
+    todo = [r for r in runs if r.case not in recs]
+    if report and recs:
+        report(f"[{label}] {len(recs)} run(s) already complete in {folder}, kept")
+    done = len(recs)
 
     def finished(case: str, rec: Recording, seconds: float) -> None:
+        nonlocal done
+        done += 1
         recs[case] = rec
         rec.save(folder / f"{case}.npz")
+        status = rec.metadata["status"]
+        if manifest:
+            manifest.record(keys[case], hashes[case], rec, status=status, fault=rec.metadata["fault"])
         if report:
-            report(f"[{label} {len(recs)}/{len(work)}] {case}: {seconds:.1f} s")
+            what = f"{seconds:.1f} s" if status == "complete" else f"FAILED: {_fault_text(rec)}"
+            report(f"[{label} {done}/{len(runs)}] {case}: {what}")
 
+    work = [(r, duration, engine) for r in todo]
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work) or 1))
     if jobs == 1:
         for w in work:
             finished(*_one(w))
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for result in pool.map(_one, work):
-                finished(*result)
+    elif work:
+        pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init)
+        try:
+            futures = [pool.submit(_one, w) for w in work]
+            for fut in as_completed(futures):
+                finished(*fut.result())
+        except BrokenProcessPool:
+            _stop(pool)
+            raise WorkerDied(f"[{label}] a worker process died (killed or out of memory); "
+                             "rerun the same command to finish the remaining runs") from None
+        except BaseException:  # interrupted: stop the workers, keep what is saved
+            _stop(pool)
+            raise
+        pool.shutdown(wait=True)
     return {r.case: recs[r.case] for r in runs}
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    pool.shutdown(wait=False, cancel_futures=True)
+    for child in multiprocessing.active_children():
+        child.terminate()
+
+
+def _fault_text(rec: Recording) -> str:
+    f = rec.metadata["fault"]
+    return f"{f['cause']} at t = {f['t']:.4f} s: {f['detail']}"

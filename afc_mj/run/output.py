@@ -1,0 +1,176 @@
+"""The output folder: checked before any simulation, described by a manifest, resumable.
+
+Policy for ``--out DIR`` (documented in README.md, "Output folder"):
+
+* ``DIR`` must be a folder that exists or can be made, and be writable; this is checked
+  before any simulation.
+* ``DIR/run.json`` (the manifest) lists every run the folder holds, keyed by its file
+  (``example1/case2.npz``), with the hash of its resolved specs, its status and fault, and
+  the folder's status: ``running``, ``complete``, ``failed`` (with the reason) or
+  ``interrupted``, the command, the versions and the start and end times.
+* A run whose file, hash and status (``complete``) match the manifest is not repeated
+  (resume: rerunning an interrupted command finishes the rest); its recording is read back
+  for the tables and figures.
+* A run whose key is in the manifest with other specs (another duration, gain, engine...)
+  is refused before any simulation, unless ``--overwrite`` (which replaces it).
+* A non-empty folder without a manifest holds something else: refused unless
+  ``--overwrite`` (files afc-mj did not write are then left alone).
+* Tables and figures are rewritten from all the runs of the command at its end.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .. import __version__
+from ..files import write_text
+from ..specs.errors import SpecError
+from .recording import Recording, spec_json
+
+MANIFEST = "run.json"
+SCHEMA = "afc_mj.manifest/1"
+
+
+def run_hash(run, duration: float | None, engine: str) -> str:
+    """SHA-256 of what determines a run's result: its three specs, the MJCF text, the
+    duration and the engine (16 hex digits)."""
+    try:
+        mjcf = Path(run.plant.mjcf).read_text()
+    except OSError:
+        mjcf = ""
+    blob = json.dumps({"plant": spec_json(run.plant), "task": spec_json(run.task),
+                       "controller": spec_json(run.controller), "mjcf": mjcf,
+                       "duration": duration, "engine": engine}, sort_keys=True, default=str)
+    blob = blob.replace(str(run.plant.source), "").replace(str(run.task.source), "")
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def check_folder(out: Path) -> None:
+    """Raise :class:`SpecError` unless ``out`` is (or can be made) a writable folder."""
+    for parent in [out, *out.parents]:
+        if parent.exists() and not parent.is_dir():
+            what = "is a file" if parent == out else f"lies under the file {parent}"
+            raise SpecError(f"{out}: --out: {what}; expected a folder")
+        if parent.exists():
+            break
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise SpecError(f"{out}: --out: cannot create the folder ({err.strerror})") from None
+    probe = out / f".afc_mj_write_test_{os.getpid()}"
+    try:
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise SpecError(f"{out}: --out: the folder is not writable ({err.strerror})") from None
+
+
+class Manifest:
+    """``DIR/run.json``: what the folder holds (module docstring)."""
+
+    def __init__(self, out: Path, *, overwrite: bool, command: list[str]):
+        self.out, self.overwrite = out, overwrite
+        self.path = out / MANIFEST
+        check_folder(out)
+        self.data: dict[str, Any] = {"schema": SCHEMA, "runs": {}}
+        if self.path.exists():
+            try:
+                self.data = json.loads(self.path.read_text())
+                if self.data.get("schema") != SCHEMA or not isinstance(self.data.get("runs"), dict):
+                    raise ValueError("not an afc-mj manifest")
+            except (OSError, ValueError) as err:
+                if not overwrite:
+                    raise SpecError(f"{self.path}: manifest: cannot be read ({err}); use "
+                                    "--overwrite or another --out folder") from None
+                self.data = {"schema": SCHEMA, "runs": {}}
+        else:
+            foreign = [p.name for p in out.iterdir() if not p.name.startswith(".")]
+            if foreign and not overwrite:
+                raise SpecError(f"{out}: --out: the folder holds files afc-mj did not write "
+                                f"({', '.join(sorted(foreign)[:3])}{', ...' if len(foreign) > 3 else ''});"
+                                " use --overwrite or another folder")
+        self.data.update({
+            "status": "running", "reason": None, "command": command, "started": _now(),
+            "ended": None, "afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
+            "numpy_version": np.__version__, "python": sys.version.split()[0],
+            "platform": platform.platform(),
+        })
+        self.save()
+
+    def save(self) -> None:
+        write_text(self.path, json.dumps(self.data, indent=1, sort_keys=True) + "\n")
+
+    def plan(self, keys_hashes: list[tuple[str, str]]) -> set[str]:
+        """The keys whose recordings can be reused; raise on runs with other specs."""
+        runs = self.data["runs"]
+        clash = [k for k, h in keys_hashes if k in runs and runs[k].get("hash") != h]
+        if clash and not self.overwrite:
+            more = f" and {len(clash) - 1} more" if len(clash) > 1 else ""
+            raise SpecError(f"{self.out}: --out: {clash[0]}{more} made with other specs (another "
+                            "duration, gain, task or engine); use --overwrite to replace, or "
+                            "another folder")
+        reuse = set()
+        for k, h in keys_hashes:
+            e = runs.get(k)
+            if e and e.get("hash") == h and e.get("status") == "complete" and _loads(self.out / k):
+                reuse.add(k)
+        return reuse
+
+    def record(self, key: str, run_hash_: str, rec: Recording | None, *, status: str,
+               fault: dict | None = None) -> None:
+        self.data["runs"][key] = {"hash": run_hash_, "status": status, "fault": fault,
+                                  "steps": None if rec is None else rec.metadata.get("steps"),
+                                  "finished": _now()}
+        self.save()
+
+    def finish(self, status: str, reason: str | None = None) -> None:
+        self.data.update(status=status, reason=reason, ended=_now())
+        self.save()
+
+
+def _loads(path: Path) -> bool:
+    try:
+        with np.load(path) as z:
+            json.loads(str(z["metadata"]))
+        return True
+    except Exception:  # noqa: BLE001 (any unreadable file is simply rerun)
+        return False
+
+
+# Bytes one recording may take in memory (the arrays of every row); above it a run is refused
+# before it starts, with the estimate and how to lower it.
+MAX_RECORDING_BYTES = 2 * 1024**3
+
+
+def check_size(run, duration: float | None) -> None:
+    """Refuse a run whose recording would exceed :data:`MAX_RECORDING_BYTES`."""
+    p, t = run.plant, run.task
+    seconds = t.duration if duration is None else duration
+    steps = seconds / p.control_dt
+    n, k, r = len(p.joints), len(p.free), len(p.actuators)
+    m = 2 * len(p.rolling.contacts) if p.rolling else len(p.holonomic.equalities) * 6
+    # t, q, qd, q_ref, qd_ref, tau, d, lambda, lambda_d, readings, diagnostics, qpos, qvel
+    # (qpos/qvel bounded by 2 n + 14 for the free joints' extra coordinates).
+    per_row = 8 * (1 + 4 * n + 2 * k + r + 8 * m + 8 + 2 * (2 * n + 14))
+    need = steps * per_row
+    if need > MAX_RECORDING_BYTES:
+        most = MAX_RECORDING_BYTES / per_row * p.control_dt
+        where = "--duration" if duration is not None else f"{t.source}: task.duration"
+        raise SpecError(f"{where}: {seconds:g} s at {p.control_dt:g} s per step "
+                        f"needs about {need / 1024**3:.3g} GiB for the recording of "
+                        f"{p.name}/{run.case} ({per_row} B per step); the limit is "
+                        f"{MAX_RECORDING_BYTES / 1024**3:g} GiB: use --duration {most:.0f} or less")
