@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             rows = commands.run_paper(args.out, **common)
         else:
             rows = commands.run_example(args.name, args.out, **common)
-        failed = [f"{r['example']}/{r['case']}" for r in rows if r["status"] != "complete"]
+        failed = [f"{r['example']}/{r['case']}" for r in rows if r["status"].startswith("failed")]
         manifest.finish("failed" if failed else "complete",
                         f"failed runs: {', '.join(failed)}" if failed else None)
         if failed:

@@ -117,7 +117,7 @@ def test_bad_torque_names_the_controller():
             return np.zeros(3)  # the wheel has 2 actuators
 
     plant, task, controllers = plant_specs("wheel")
-    with pytest.raises(RunFailed, match=r"wheel/Broken: bad_torque at t = 0.0000 s: controller "
-                                        r"Broken returned torque of shape \(3,\), expected \(2,\)"):
-        simulate(RunSpec(plant, task, controllers[0], "wheel", "x"), duration=0.1,
+    with pytest.raises(RunFailed, match=r"wheel/broken: bad_torque at t = 0.0000 s: controller "
+                                        r"broken returned torque of shape \(3,\), expected \(2,\)"):
+        simulate(RunSpec(plant, task, controllers[0], "wheel", "broken"), duration=0.1,
                  factory=lambda p, t, c: Broken())

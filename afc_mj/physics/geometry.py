@@ -60,7 +60,8 @@ def holonomic_L(J: np.ndarray, free: Sequence[int], *, cond_max: float = 1e6) ->
     if not np.all(np.isfinite(sigma)) or sigma.min() <= np.abs(J).max() / cond_max:
         raise GeometryError(
             "J2 (constraint Jacobian columns of the dependent coordinates) is singular: "
-            "the free coordinates do not determine the others on the constraint"
+            "the free coordinates do not determine the others on the constraint "
+            f"(smallest singular value {sigma.min():.3g} <= max |J| / {cond_max:g})"
         )
     L = np.zeros((n, len(free)))
     L[free] = np.eye(len(free))

@@ -27,6 +27,11 @@ _EQ_ROWS = {
 }
 _ONE_OBJECT = (int(mujoco.mjtEq.mjEQ_TENDON), int(mujoco.mjtEq.mjEQ_JOINT))
 MANIFOLD_TOL = 1e-6  # max |residual| of the initial state (m or rad), and of J qd (m/s)
+# The free/dependent partition is near singular when the smallest singular value of J2 falls
+# below max |J| / PARTITION_COND_MAX: the run stops (fault singular_partition). Healthy runs
+# of the bundled three-link arm stay above 0.65 max |J|; its PD run with Case 2's gains, which
+# flips branch through J2 = 0, dips to 3e-6 and spends 0.3 s below 0.05.
+PARTITION_COND_MAX = 20.0
 
 
 class HolonomicPlant(MjPlant):
@@ -258,7 +263,7 @@ class HolonomicPlant(MjPlant):
         Jmj = efc_jacobian(self.model, self.data, self._rows)[:, self.vadr]
         self._J = self._scale()[:, None] * Jmj
         try:
-            self._L = holonomic_L(self._J, self.free)
+            self._L = holonomic_L(self._J, self.free, cond_max=PARTITION_COND_MAX)
         except GeometryError as err:
             return Fault(t, "singular_partition", str(err))
         return None

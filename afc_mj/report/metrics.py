@@ -31,6 +31,15 @@ def per_contact_norm(xy: np.ndarray) -> np.ndarray:
     return np.linalg.norm(xy.reshape(len(xy), -1, 2), axis=2)
 
 
+def _status(meta) -> str:
+    """``complete``, ``flagged (causes)`` or ``failed (cause at t)``."""
+    if meta["status"] == "failed":
+        return f"failed ({meta['fault']['cause']} at {meta['fault']['t']:.3f} s)"
+    if meta.get("flags"):
+        return "flagged (" + ", ".join(f["cause"] for f in meta["flags"]) + ")"
+    return meta["status"]
+
+
 def run_metrics(rec: Recording) -> dict[str, float | str]:
     """Metrics of one recording (see the README for every column)."""
     meta = rec.metadata
@@ -41,7 +50,7 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
         "case": meta.get("case", meta["controller_class"]),
         "law": meta.get("law", ""),
         "rules": int(meta.get("rule_count", 0)),
-        "status": meta["status"],
+        "status": _status(meta),
     }
     err = rec["q_free"] - rec["q_ref"]
     for j, name in enumerate(rec.free_names):

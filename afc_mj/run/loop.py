@@ -33,7 +33,7 @@ def controller_name(controller) -> str:
 
 
 def run(plant, controller, task: Task, *, duration: float | None = None,
-        metadata: dict[str, Any] | None = None) -> Recording:
+        metadata: dict[str, Any] | None = None, name: str | None = None) -> Recording:
     """Simulate the closed loop for ``duration`` seconds (default: the task's) and record it.
 
     Parameters
@@ -48,6 +48,8 @@ def run(plant, controller, task: Task, *, duration: float | None = None,
         surface, initial state.
     metadata:
         Extra metadata merged into the recording's (specs, sources, labels).
+    name:
+        The controller's name in error messages (default: its class name).
 
     Raises :class:`RunFailed` (with the recording up to the fault) when the plant reports a
     fault or the controller returns a torque of the wrong shape or not finite.
@@ -60,7 +62,7 @@ def run(plant, controller, task: Task, *, duration: float | None = None,
     steps = int(round(duration / dt))
     if steps < 1:
         raise ValueError(f"duration {duration} s is shorter than one control period {dt} s")
-    who = controller_name(controller)
+    who = name or controller_name(controller)
     n_act = len(info.actuators)
     obs = plant.reset(task)
     controller.reset()

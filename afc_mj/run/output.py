@@ -126,13 +126,15 @@ class Manifest:
         reuse = set()
         for k, h in keys_hashes:
             e = runs.get(k)
-            if e and e.get("hash") == h and e.get("status") == "complete" and _loads(self.out / k):
+            if e and e.get("hash") == h and e.get("status") in ("complete", "flagged") \
+                    and _loads(self.out / k):
                 reuse.add(k)
         return reuse
 
     def record(self, key: str, run_hash_: str, rec: Recording | None, *, status: str,
-               fault: dict | None = None) -> None:
+               fault: dict | None = None, flags: list | None = None) -> None:
         self.data["runs"][key] = {"hash": run_hash_, "status": status, "fault": fault,
+                                  "flags": flags or [],
                                   "steps": None if rec is None else rec.metadata.get("steps"),
                                   "finished": _now()}
         self.save()

@@ -24,7 +24,7 @@ from ..specs.controller import ControllerSpec
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec, check_against_plant
 from ..tasks import Task
-from . import loop
+from . import health, loop
 from .output import Manifest, check_size, run_hash
 from .recording import Recording, sources, spec_json
 
@@ -63,7 +63,13 @@ def simulate(run: RunSpec, *, duration: float | None = None,
     meta = {"example": run.example, "case": run.case, "law": run.controller.law,
             "controller": spec_json(run.controller), "engine": engine,
             "sources": sources(run.plant, run.task, run.controller)}
-    return loop.run(plant, controller, Task(run.task), duration=duration, metadata=meta)
+    try:
+        rec = loop.run(plant, controller, Task(run.task), duration=duration, metadata=meta,
+                       name=run.case)
+    except loop.RunFailed as err:
+        health.apply(err.recording)
+        raise
+    return health.apply(rec)
 
 
 def _one(args) -> tuple[str, Recording, float]:
@@ -126,9 +132,12 @@ def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = N
         rec.save(folder / f"{case}.npz")
         status = rec.metadata["status"]
         if manifest:
-            manifest.record(keys[case], hashes[case], rec, status=status, fault=rec.metadata["fault"])
+            manifest.record(keys[case], hashes[case], rec, status=status, fault=rec.metadata["fault"],
+                            flags=rec.metadata.get("flags"))
         if report:
-            what = f"{seconds:.1f} s" if status == "complete" else f"FAILED: {_fault_text(rec)}"
+            what = (f"{seconds:.1f} s" if status == "complete" else f"FAILED: {_fault_text(rec)}"
+                    if status == "failed" else f"{seconds:.1f} s, FLAGGED: "
+                    + "; ".join(f"{f['cause']} from t = {f['t']:.3f} s" for f in rec.metadata["flags"]))
             report(f"[{label} {done}/{len(runs)}] {case}: {what}")
 
     work = [(r, duration, engine) for r in todo]
