@@ -81,6 +81,7 @@ class MjPlant:
         self._steps = 0
         self._warn0 = [0] * len(_BAD_WARNINGS)
         self._fault: Fault | None = None
+        self._cache: dict[str, np.ndarray] = {}
 
     @property
     def n(self) -> int:
@@ -179,6 +180,8 @@ class MjPlant:
         self._fault = self._check(self.time - self.control_dt)
         if self._fault is None:
             self._measure()
+        else:  # nothing measured for a rejected step: lambda and readings are NaN, not stale
+            self._cache = {k: np.full_like(v, np.nan) for k, v in self._cache.items()}
         return self.observe()
 
     def _measure(self) -> None:
