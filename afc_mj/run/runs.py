@@ -18,6 +18,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import realism
 from ..control.build import build_controller
 from ..physics.build import build_plant
 from ..specs.controller import ControllerSpec
@@ -60,6 +61,8 @@ def simulate(run: RunSpec, *, duration: float | None = None,
     else:
         controller = factory(plant, run.task, run.controller)
         engine = "custom"
+    if realism.needed(run.task):
+        controller = realism.Realism(controller, plant, run.task)
     meta = {"example": run.example, "case": run.case, "law": run.controller.law,
             "controller": spec_json(run.controller), "engine": engine,
             "sources": sources(run.plant, run.task, run.controller)}

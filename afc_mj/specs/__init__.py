@@ -5,12 +5,12 @@ their TOML loaders."""
 from .controller import LAWS, AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
 from .errors import SpecError
 from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
-from .task import DisturbanceSpec, InitialState, ReferenceSpec, SurfaceSpec, TaskSpec
+from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
 from .toml import SpecFile, load_controller, load_file, load_plant, load_task
 
 __all__ = [
     "LAWS", "AdaptationSpec", "ControllerSpec", "DisturbanceSpec", "Gains", "HolonomicConstraint",
-    "InitialState", "PartitionSpec", "PlantSpec", "ReferenceSpec", "RollingConstraint",
+    "InitialState", "NoiseSpec", "PartitionSpec", "PlantSpec", "ReferenceSpec", "RollingConstraint",
     "SetsSpec", "SpecError", "SpecFile", "SurfaceSpec", "TaskSpec", "load_controller",
     "load_file", "load_plant", "load_task",
 ]

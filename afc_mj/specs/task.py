@@ -59,13 +59,33 @@ class InitialState:
 
 
 @dataclass(frozen=True)
+class NoiseSpec:
+    """Gaussian measurement noise added to what the controller sees (Remark 3.3's practical
+    concerns): standard deviations ``q`` (rad or m), ``qd`` (rad/s or m/s), ``lam`` (the
+    plant's lambda units), drawn from ``numpy.random.default_rng(seed)`` in a fixed order
+    (q, qd, lam) every control step."""
+
+    q: float = 0.0
+    qd: float = 0.0
+    lam: float = 0.0
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.q or self.qd or self.lam)
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     """What to track and what disturbs (module docstring).
 
     ``lambda_d``: desired multiplier, one value per constraint row, in the plant's lambda
     units (holonomic plants; None otherwise). ``duration`` (s). ``window``: length (s) of the
     evaluation window at the end of the run (the ``*_last`` metrics); None means one
-    disturbance period.
+    disturbance period. Realism (:mod:`afc_mj.realism`): ``noise`` on the measurements;
+    ``delay``: the torque computed at step k is applied at step k + delay (zero before);
+    ``torque_limit``: each actuator's command is clipped to +-limit (N m or N, one per
+    actuator) or, with ``"mjcf"``, to the MJCF's ``ctrlrange``.
     """
 
     name: str
@@ -76,6 +96,9 @@ class TaskSpec:
     initial: InitialState = field(default_factory=InitialState)
     duration: float = 20.0
     window: float | None = None
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    delay: int = 0
+    torque_limit: tuple[float, ...] | str | None = None
     source: str = "<python>"
 
     def __post_init__(self) -> None:
@@ -130,6 +153,24 @@ def _check(t: TaskSpec) -> None:
                          f"{t.duration}")
     if t.window is not None and not (math.isfinite(t.window) and t.window > 0):
         raise spec_error(src, "task.window", f"must be a positive number of seconds, got {t.window}")
+    n = t.noise
+    for fld in ("q", "qd", "lam"):
+        v = getattr(n, fld)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+            raise spec_error(src, f"task.noise.{fld}", f"must be a standard deviation >= 0, got {v!r}")
+    if isinstance(n.seed, bool) or not isinstance(n.seed, int) or n.seed < 0:
+        raise spec_error(src, "task.noise.seed", f"must be an integer >= 0, got {n.seed!r}")
+    if isinstance(t.delay, bool) or not isinstance(t.delay, int) or t.delay < 0:
+        raise spec_error(src, "task.delay", f"must be an integer number of control steps >= 0, "
+                         f"got {t.delay!r}")
+    lim = t.torque_limit
+    if isinstance(lim, str):
+        if lim != "mjcf":
+            raise spec_error(src, "task.torque_limit", f"expected a list of limits or 'mjcf', got {lim!r}")
+    elif lim is not None:
+        _finite(lim, src, "task.torque_limit")
+        if not lim or min(lim) <= 0:
+            raise spec_error(src, "task.torque_limit", f"limits must be > 0, got {list(lim)}")
 
 
 def check_against_plant(task: TaskSpec, plant) -> None:
@@ -144,6 +185,10 @@ def check_against_plant(task: TaskSpec, plant) -> None:
         raise spec_error(task.source, "task.disturbance", f"needs one value per joint of plant "
                          f"{plant.name!r} ({n}: {list(plant.joints)}), got "
                          f"{len(task.disturbance.high)}")
+    lim = task.torque_limit
+    if isinstance(lim, tuple) and len(lim) != len(plant.actuators):
+        raise spec_error(task.source, "task.torque_limit", f"needs one limit per actuator of plant "
+                         f"{plant.name!r} ({len(plant.actuators)}: {list(plant.actuators)}), got {len(lim)}")
     if plant.kind == "holonomic" and task.lambda_d is None:
         raise spec_error(task.source, "task.lambda_d", f"plant {plant.name!r} is holonomic: give "
                          "the desired multiplier, one value per constraint row")

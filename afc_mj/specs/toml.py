@@ -18,7 +18,7 @@ from ..control.fuzzy import Membership
 from .controller import AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
 from .errors import SpecError, spec_error
 from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
-from .task import DisturbanceSpec, InitialState, ReferenceSpec, SurfaceSpec, TaskSpec
+from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
 
 
 class _Table:
@@ -173,7 +173,8 @@ def parse_plant(doc: _Table, path: Path) -> PlantSpec:
 
 # ----------------------------------------------------------------------------- task
 
-_TASK = {"name", "duration", "window", "lambda_d", "reference", "disturbance", "surface", "initial"}
+_TASK = {"name", "duration", "window", "lambda_d", "reference", "disturbance", "surface", "initial",
+         "noise", "delay", "torque_limit"}
 
 
 def parse_task(doc: _Table, default_name: str) -> TaskSpec:
@@ -191,10 +192,16 @@ def parse_task(doc: _Table, default_name: str) -> TaskSpec:
                                                           s.number("omega", required=True))
     i = t.table("initial", {"q", "qd"})
     initial = InitialState() if i is None else InitialState(i.numbers("q"), i.numbers("qd"))
+    nz = t.table("noise", {"q", "qd", "lam", "seed"})
+    noise = NoiseSpec() if nz is None else NoiseSpec(nz.number("q", 0.0), nz.number("qd", 0.0),
+                                                     nz.number("lam", 0.0), nz.integer("seed", 0))
+    lim = t.data.get("torque_limit")
+    torque_limit = lim if isinstance(lim, str) else t.numbers("torque_limit")
     return TaskSpec(name=t.string("name", default_name), reference=reference,
                     disturbance=disturbance, lambda_d=t.numbers("lambda_d"), surface=surface,
                     initial=initial, duration=t.number("duration", 20.0),
-                    window=t.number("window"), source=t.source)
+                    window=t.number("window"), noise=noise, delay=t.integer("delay", 0),
+                    torque_limit=torque_limit, source=t.source)
 
 
 # ----------------------------------------------------------------------------- controller
