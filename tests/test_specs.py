@@ -346,3 +346,18 @@ def test_copied_three_link_arm_with_new_lengths_and_circle_runs_from_the_cli(tmp
 def _end_effector(q, l):
     a = np.cumsum(q, axis=1)
     return sum(li * np.stack([np.cos(a[:, i]), np.sin(a[:, i])], axis=1) for i, li in enumerate(l))
+
+
+def test_scale_is_model_error_the_controller_does_not_know(tmp_path):
+    """[plant.scale] link2.mass = 1.3 scales the MJCF mass; the Case 5 regressor still
+    starts from the same measured geometry (it adapts the masses)."""
+    path = _copy(tmp_path, "arm_circle", {"[plant.constraint]": "[plant.scale]\nlink2.mass = 1.3\n\n"
+                                                                "[plant.constraint]"})
+    spec = load_plant(path)
+    assert spec.scale == (("link2.mass", 1.3),)
+    plant = build_plant(spec)
+    assert plant.model.body_mass[2] == pytest.approx(2.6, rel=1e-15)
+    bad = _copy(tmp_path, "arm_circle", {"[plant.constraint]": "[plant.scale]\nlink9.mass = 1.3\n\n"
+                                                               "[plant.constraint]"})
+    with pytest.raises(SpecError, match="plant.scale.link9.mass: arm_circle.xml has no body named 'link9'"):
+        build_plant(load_plant(bad))

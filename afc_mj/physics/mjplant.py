@@ -53,8 +53,17 @@ class MjPlant:
                 model = load_model(spec.mjcf)
             except (FileNotFoundError, ValueError) as err:
                 raise SpecError(f"{spec.source}: plant.mjcf: {err}") from None
-        self.spec, self.model, self.data = spec, model, mujoco.MjData(model)
         J = mujoco.mjtObj
+        for key, factor in spec.scale:  # model error the controllers do not know
+            body, _, fld = key.rpartition(".")
+            b = _id(spec, model, J.mjOBJ_BODY, body, f"plant.scale.{key}", "body")
+            if fld == "mass":
+                model.body_mass[b] *= factor
+            else:
+                model.body_inertia[b] *= factor
+        self.spec, self.model, self.data = spec, model, mujoco.MjData(model)
+        if spec.scale:
+            mujoco.mj_setConst(model, self.data)
         self.joint_ids = np.array([_id(spec, model, J.mjOBJ_JOINT, j, "plant.joints", "joint")
                                    for j in spec.joints], dtype=int)
         for name, j in zip(spec.joints, self.joint_ids, strict=True):

@@ -53,7 +53,9 @@ class PlantSpec:
     ``actuators``: receive ``tau`` in this order; ``keyframe``: the initial state (None:
     ``qpos0``); ``control_dt``: control period (s), an integer multiple of the MJCF timestep;
     ``regressor``: the built-in regressor (:data:`afc_mj.control.build.REGRESSORS`) that fits
-    this plant, for the ``regressor`` baseline, or None. ``source``: the file it came from.
+    this plant, for the ``regressor`` baseline, or None. ``scale``: model error, as
+    ``("<body>.mass" | "<body>.inertia", factor)`` pairs applied to the compiled MJCF (the
+    controllers do not know them). ``source``: the file it came from.
     """
 
     name: str
@@ -66,6 +68,7 @@ class PlantSpec:
     keyframe: str | None = "initial"
     control_dt: float = 1e-3
     regressor: str | None = None
+    scale: tuple[tuple[str, float], ...] = ()
     source: str = "<python>"
 
     def __post_init__(self) -> None:
@@ -104,6 +107,12 @@ def _check(p: PlantSpec) -> None:
     if not (p.control_dt > 0 and p.control_dt < float("inf")):
         raise spec_error(src, "plant.control_dt", f"must be a positive number of seconds, got "
                          f"{p.control_dt}")
+    for key, f in p.scale:
+        body, _, fld = key.rpartition(".")
+        if not body or fld not in ("mass", "inertia"):
+            raise spec_error(src, f"plant.scale.{key}", "expected '<body>.mass' or '<body>.inertia'")
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0 < f < float("inf")):
+            raise spec_error(src, f"plant.scale.{key}", f"a scale factor must be > 0, got {f!r}")
     n, k = len(p.joints), len(p.free)
     if p.kind == "holonomic":
         c = p.constraint

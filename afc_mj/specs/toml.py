@@ -131,7 +131,7 @@ def _document(path: str | Path) -> tuple[_Table, Path, str]:
 # ----------------------------------------------------------------------------- plant
 
 _PLANT = {"name", "mjcf", "kind", "joints", "actuators", "free", "keyframe", "control_dt",
-          "regressor", "constraint", "contacts"}
+          "regressor", "constraint", "contacts", "scale"}
 
 
 def parse_plant(doc: _Table, path: Path) -> PlantSpec:
@@ -168,7 +168,22 @@ def parse_plant(doc: _Table, path: Path) -> PlantSpec:
         kind=kind, joints=t.names("joints"), actuators=t.names("actuators"),
         free=t.names("free"), constraint=constraint, keyframe=keyframe,
         control_dt=t.number("control_dt", 1e-3), regressor=t.string("regressor"),
-        source=t.source)
+        scale=_scale(t), source=t.source)
+
+
+def _scale(t: _Table) -> tuple[tuple[str, float], ...]:
+    raw = t.data.get("scale", {})
+    if not isinstance(raw, dict):
+        raise t.err("scale", f"must be a table of '<body>.mass' = factor, got {raw!r}")
+    s = _Table(raw, "plant.scale", t.source, set(raw))
+    out = []
+    for body, v in raw.items():
+        if isinstance(v, dict):  # `link1.mass = 1.3` parses as a nested table
+            inner = _Table(v, f"plant.scale.{body}", t.source, {"mass", "inertia"})
+            out += [(f"{body}.{fld}", inner.number(fld)) for fld in v]
+        else:
+            out.append((body, s.number(body)))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------- task
