@@ -15,9 +15,10 @@ import sys
 import traceback
 from pathlib import Path
 
-from . import __version__, paper
+from . import __version__, paper, render
 from .control.build import ENGINES
 from .physics.mjcf import bundled_plants
+from .report.page import write_report
 from .run import commands
 from .run.output import Manifest
 from .run.runs import WorkerDied
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"afc-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the experiments, bundled plants and controllers")
+    render.add_render_parser(sub)
     run = sub.add_parser("run", help="run an experiment headless into a folder")
     run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
     run.add_argument("--plant", help="a plant: a bundled plant's name or a .toml path")
@@ -67,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="runs in parallel processes (default: number of CPUs)")
     run.add_argument("--engine", choices=ENGINES, default="compiled",
                      help="compiled (numba kernels, default) or reference (the numpy laws)")
+    run.add_argument("--video", action="store_true",
+                     help="render each run to an .mp4 next to its recording (needs the [video] extra)")
     run.add_argument("--overwrite", action="store_true",
                      help="replace runs made with other specs, and write into a folder afc-mj "
                           "did not make (see README, 'Output folder')")
@@ -111,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "list":
         _list()
         return 0
+    if args.command == "render":
+        return render.render_command(args)
     if (args.name is None) == (args.plant is None):
         parser.error("give either an experiment NAME or --plant PLANT")
     if args.plant is None and (args.task is not None or args.controller is not None):
@@ -133,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
             rows = commands.run_paper(args.out, **common)
         else:
             rows = commands.run_example(args.name, args.out, **common)
+        if args.video:
+            folders = sorted({args.out / r["example"] for r in rows})
+            for folder in folders:
+                render.render_folder(folder)
+        write_report(args.out)
         failed = [f"{r['example']}/{r['case']}" for r in rows if r["status"].startswith("failed")]
         manifest.finish("failed" if failed else "complete",
                         f"failed runs: {', '.join(failed)}" if failed else None)
@@ -146,13 +157,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"afc-mj: interrupted by {sig.args[0]}; complete files are kept, rerun the same "
               "command to finish", file=sys.stderr)
         return 128 + sig.signum
-    except (SpecError, WorkerDied) as err:
+    except (SpecError, WorkerDied, render.RenderError) as err:
         if manifest is not None:
             manifest.finish("failed", str(err))
         if args.debug:
             traceback.print_exc()
         print(f"afc-mj: error: {err}", file=sys.stderr)
-        return EXIT_RUN_FAILED if isinstance(err, WorkerDied) else EXIT_BAD_INPUT
+        return EXIT_BAD_INPUT if isinstance(err, SpecError) else EXIT_RUN_FAILED
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

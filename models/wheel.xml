@@ -69,6 +69,10 @@
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <!-- Visual only: a sky gradient from light blue (top) to near black (bottom); 256 x 1536 px
+         is six 256 px faces of the skybox. -->
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.6 0.8" rgb2="0.05 0.05 0.1"
+             width="256" height="1536"/>
   </asset>
 
   <worldbody>
@@ -99,6 +103,13 @@
     <body name="carriage_x">
       <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-9 1e-9 1e-9"/>
       <joint name="x" type="slide" axis="1 0 0"/>
+      <!-- Visual only. Camera "track" (mode trackcom): follows the centre of mass of this
+           subtree, i.e. the wheel's centre (the carriages weigh 1e-9 kg), at a fixed world
+           offset (-3.2, -3.2, +1.8) m from it (4.9 m away), looking at it from above and
+           behind the start heading (xyaxes: x = (1, -1, 0)/sqrt(2), y = x cross the view
+           direction). -->
+      <camera name="track" mode="trackcom" pos="-3.2 -3.2 2.8"
+              xyaxes="0.707107 -0.707107 0 0.261337 0.261337 0.929197"/>
       <body name="carriage_y">
         <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-9 1e-9 1e-9"/>
         <joint name="y" type="slide" axis="0 1 0"/>

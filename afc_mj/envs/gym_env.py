@@ -149,6 +149,13 @@ class ConstrainedEnv(gym.Env):
         self._ghost = None
         if self._painter is not None:
             self._painter.reset_paths()
+        if self.render_mode is not None and self.plant_spec.kind == "nonholonomic":
+            # the rolling reference ghost: its own plant (R(q) at the ghost's pose), integrated
+            # from the initial state as the steps go (afc_mj.render.rolling_step)
+            ghost = build_plant(self.plant_spec, check=False)
+            qpos = self.plant.data.qpos.copy()
+            qpos[ghost.qadr[ghost.free]] = self.last_observation.q_ref
+            self._ghost = (ghost, qpos)
         return self._vector(self.last_observation), self._info(self.last_observation)
 
     def step(self, action):
@@ -187,7 +194,7 @@ class ConstrainedEnv(gym.Env):
             ghost = holonomic_pose(painter.plant, qpos, obs.q_ref)
         else:
             forces = obs.lam
-            ghost = self._ghost if self._ghost is not None else qpos
+            ghost = self._ghost[1] if self._ghost is not None else None
         return painter.render(qpos, forces=np.nan_to_num(forces), ghost_qpos=ghost,
                               text=f"{self.plant_spec.name} t = {obs.t:.2f} s | blue: reference")
 
@@ -200,14 +207,13 @@ class ConstrainedEnv(gym.Env):
 
     def _advance_ghost(self, obs: Observation, nxt: Observation) -> None:
         """Integrate the rolling plant's reference ghost over one control period."""
-        if self.plant_spec.kind == "holonomic" or self._painter is None:
+        if self._ghost is None:
             return
         from ..render import rolling_step
 
-        if self._ghost is None:
-            self._ghost = self.plant.data.qpos.copy()
-        self._ghost = rolling_step(self._painter.plant, self._ghost, nxt.q_ref, obs.qd_ref,
-                                   self.plant.info.control_dt)
+        plant, qpos = self._ghost
+        self._ghost = (plant, rolling_step(plant, qpos, nxt.q_ref, obs.qd_ref,
+                                           self.plant.info.control_dt))
 
     def _vector(self, obs: Observation) -> np.ndarray:
         lam = np.nan_to_num(np.asarray(obs.lam, dtype=np.float64), nan=0.0)

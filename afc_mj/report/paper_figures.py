@@ -6,7 +6,10 @@ builds (:func:`controller_partitions`), so they cannot drift from the law.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+
+import numpy as np
 
 from .. import paper
 from ..control.build import build_controller
@@ -27,6 +30,15 @@ def controller_partitions(case_name: str):
 
 FIGURES = {}
 
+# Example 1's lambda is the multiplier of phi = l^2 - r^2 (61): N/m (J^T lambda in N m with
+# J in m^2/rad). The tendon force is f = 2 l lambda (N), l = sqrt(2) m on the circle; the
+# recording holds f itself as lambda_newton.
+L_NOMINAL = math.sqrt(2.0)
+LAMBDA_PAPER = "lambda (N/m, of phi = l^2 - r^2)"
+LAMBDA_NEWTON = P.Secondary("f = 2 l lambda (N), l = sqrt 2 m",
+                            lambda x: 2 * L_NOMINAL * np.asarray(x),
+                            lambda y: np.asarray(y) / (2 * L_NOMINAL))
+
 
 def figures_example1(recs: dict[str, Recording], out: Path) -> list[Path]:
     """Fig. 5(a)-(k); the memberships are those of Case 2's own approximator."""
@@ -37,29 +49,34 @@ def figures_example1(recs: dict[str, Recording], out: Path) -> list[Path]:
     c245 = [recs[c] for c in ("case2", "case4", "case5")]
     l245 = ["Case 2", "Case 4", "Case 5"]
     pert = [recs["case2_perturbed"]]
+    lp = ["Case 2, perturbed surface"]
+    q1, qd1 = "q1 (rad)", "qdot1 (rad/s)"
+    e_q1, e_qd1 = "|q1 - q1d| (rad)", "|qdot1 - qdot1d| (rad/s)"
+    e_lam = "|lambda - lambda_d| (N/m)"
     files = [
-        P.memberships(position, -3, 3, "q1 (rad)", "Fig. 5(a) memberships of q1",
+        P.memberships(position, -3, 3, q1, "Fig. 5(a) memberships of q1",
                       out / "fig5a_membership_q1.png"),
-        P.memberships(velocity, -3, 3, "qdot1 (rad/s)",
-                      "Fig. 5(b) memberships of qdot1", out / "fig5b_membership_qd1.png"),
-        P.series(c123, l123, "q_free", 0, "q1 (rad)", "Fig. 5(c) q1", out / "fig5c_q1.png",
-                 desired=("q_ref", 0)),
-        P.series(c123, l123, "qd_free", 0, "qdot1 (rad/s)", "Fig. 5(d) qdot1",
-                 out / "fig5d_qd1.png", desired=("qd_ref", 0)),
-        P.series(c123, l123, "lambda", 0, "lambda (paper units)", "Fig. 5(e) contact force",
-                 out / "fig5e_lambda.png", desired=("lambda_d", 0)),
+        P.memberships(velocity, -3, 3, qd1, "Fig. 5(b) memberships of qdot1",
+                      out / "fig5b_membership_qd1.png"),
+        P.series(c123, l123, "q_free", 0, q1, "Fig. 5(c) q1", out / "fig5c_q1.png",
+                 desired=("q_ref", 0), error_label=e_q1),
+        P.series(c123, l123, "qd_free", 0, qd1, "Fig. 5(d) qdot1", out / "fig5d_qd1.png",
+                 desired=("qd_ref", 0), error_label=e_qd1),
+        P.series(c123, l123, "lambda", 0, LAMBDA_PAPER, "Fig. 5(e) contact force",
+                 out / "fig5e_lambda.png", desired=("lambda_d", 0), error_label=e_lam,
+                 secondary=LAMBDA_NEWTON),
         P.series(c123, l123, "tau", 0, "tau1 (N m)", "Fig. 5(f) tau1", out / "fig5f_tau1.png"),
         P.series(c123, l123, "tau", 1, "tau2 (N m)", "Fig. 5(g) tau2", out / "fig5g_tau2.png"),
-        P.series(c245, l245, "q_free", 0, "q1 (rad)", "Fig. 5(h) q1, Cases 2/4/5",
-                 out / "fig5h_q1_cases245.png", desired=("q_ref", 0)),
-        P.series(c245, l245, "qd_free", 0, "qdot1 (rad/s)", "Fig. 5(i) qdot1, Cases 2/4/5",
-                 out / "fig5i_qd1_cases245.png", desired=("qd_ref", 0)),
-        P.series(pert, ["Case 2, perturbed surface"], "q_free", 0, "q1 (rad)",
-                 "Fig. 5(j) q1 under 0.2 sin 3t", out / "fig5j_q1_perturbed.png",
-                 desired=("q_ref", 0)),
-        P.series(pert, ["Case 2, perturbed surface"], "lambda", 0, "lambda (paper units)",
-                 "Fig. 5(k) lambda under 0.2 sin 3t", out / "fig5k_lambda_perturbed.png",
-                 desired=("lambda_d", 0)),
+        P.series(c245, l245, "q_free", 0, q1, "Fig. 5(h) q1, Cases 2/4/5",
+                 out / "fig5h_q1_cases245.png", desired=("q_ref", 0), error_label=e_q1),
+        P.series(c245, l245, "qd_free", 0, qd1, "Fig. 5(i) qdot1, Cases 2/4/5",
+                 out / "fig5i_qd1_cases245.png", desired=("qd_ref", 0), error_label=e_qd1),
+        P.series(pert, lp, "q_free", 0, q1, "Fig. 5(j) q1 under 0.2 sin 3t",
+                 out / "fig5j_q1_perturbed.png", desired=("q_ref", 0), error_label=e_q1),
+        P.series(pert, lp, "lambda", 0, LAMBDA_PAPER, "Fig. 5(k) lambda under 0.2 sin 3t",
+                 out / "fig5k_lambda_perturbed.png", desired=("lambda_d", 0), error_label=e_lam,
+                 secondary=P.Secondary("f = 2 l lambda (N), l = sqrt 2 m (nominal)",
+                                       LAMBDA_NEWTON.forward, LAMBDA_NEWTON.inverse)),
     ]
     return files
 
@@ -73,20 +90,24 @@ def figures_example2(recs: dict[str, Recording], out: Path) -> list[Path]:
     files = [
         P.memberships(position, -3, 3, "phi (rad)", "memberships of phi",
                       out / "membership_phi.png"),
-        P.memberships(velocity, -4, 4, "phidot (rad/s)",
-                      "memberships of phidot", out / "membership_phid.png"),
+        P.memberships(velocity, -4, 4, "phidot (rad/s)", "memberships of phidot",
+                      out / "membership_phid.png"),
         P.series(fz, lf, "q_free", 0, "theta (rad)", "Fig. 7(a) theta", out / "fig7a_theta.png",
-                 desired=("q_ref", 0)),
+                 desired=("q_ref", 0), error_label="|theta - theta_d| (rad)"),
         P.series(fz, lf, "q_free", 1, "phi (rad)", "Fig. 7(b) phi", out / "fig7b_phi.png",
-                 desired=("q_ref", 1)),
+                 desired=("q_ref", 1), error_label="|phi - phi_d| (rad)"),
         P.series(fz, lf, "qd_free", 0, "thetadot (rad/s)", "Fig. 7(c) thetadot",
-                 out / "fig7c_thetad.png", desired=("qd_ref", 0)),
+                 out / "fig7c_thetad.png", desired=("qd_ref", 0),
+                 error_label="|thetadot - thetadot_d| (rad/s)"),
         P.series(fz, lf, "qd_free", 1, "phidot (rad/s)", "Fig. 7(d) phidot",
-                 out / "fig7d_phid.png", desired=("qd_ref", 1)),
+                 out / "fig7d_phid.png", desired=("qd_ref", 1),
+                 error_label="|phidot - phidot_d| (rad/s)"),
         P.series(fz, lf, "tau", 0, "tau1 (N m)", "Fig. 7(e) tau1", out / "fig7e_tau1.png"),
         P.series(fz, lf, "tau", 1, "tau2 (N m)", "Fig. 7(f) tau2", out / "fig7f_tau2.png"),
-        P.series(fz, lf, "lambda", 0, "lambda1 (N)", "Fig. 7(g) lambda1", out / "fig7g_lambda1.png"),
-        P.series(fz, lf, "lambda", 1, "lambda2 (N)", "Fig. 7(h) lambda2", out / "fig7h_lambda2.png"),
+        P.series(fz, lf, "lambda", 0, "lambda1 (N, world x)", "Fig. 7(g) lambda1",
+                 out / "fig7g_lambda1.png"),
+        P.series(fz, lf, "lambda", 1, "lambda2 (N, world y)", "Fig. 7(h) lambda2",
+                 out / "fig7h_lambda2.png"),
         P.path_xy(fz, lf, "contact-point path", out / "path_xy.png"),
         P.slip(fz, lf, "slip speed at the contact", out / "slip.png"),
     ]
@@ -96,7 +117,8 @@ def figures_example2(recs: dict[str, Recording], out: Path) -> list[Path]:
         for j, coord in enumerate(("theta", "phi")):
             files.append(P.series(runs, labels, "q_free", j, f"{coord} (rad)",
                                   f"Case {num}: {coord}, fuzzy vs baselines",
-                                  out / f"case{num}_{coord}_baselines.png", desired=("q_ref", j)))
+                                  out / f"case{num}_{coord}_baselines.png", desired=("q_ref", j),
+                                  error_label=f"|{coord} - {coord}_d| (rad)"))
     return files
 
 

@@ -1,8 +1,21 @@
-"""Figures of Sec. VI from recordings (PNG, headless: matplotlib's Agg backend)."""
+"""Figures from recordings (PNG, headless: matplotlib's Agg backend), in one style.
+
+Every time-series figure follows the same rules, so that no curve hides another and no
+transient sets the scale:
+
+* the desired signal is a wide grey band under the runs, each run a coloured line with its
+  own dash pattern on top (a run that tracks perfectly shows as its dashes on the band);
+* beside each tracking plot, an error panel: ``|x - x_d|`` of every run on a log scale;
+* the y-limits of the main panel come from the data after ``STARTUP`` s (0.5 s) when the
+  start-up would otherwise set the scale; the start-up (its first ``STARTUP`` s at full
+  scale) then gets its own narrow panel, and the title says so;
+* legends sit below the panels, outside the data; every axis has its physical unit.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -16,66 +29,166 @@ from ..files import atomic_path  # noqa: E402
 from ..run.recording import Recording  # noqa: E402
 from .metrics import per_contact_norm  # noqa: E402
 
-STYLES = ["--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 2))]
+STARTUP = 0.5  # s: the start-up transient that must not set a figure's scale
+COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"]
+DASHES = ["-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1))]
+DESIRED = {"color": "0.55", "lw": 4.0, "alpha": 0.45, "solid_capstyle": "butt", "zorder": 1}
+RC = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
+      "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.3,
+      "figure.dpi": 110}
+DPI = 110
+
+
+def run_style(i: int) -> dict:
+    """Line style of the ``i``-th run of a figure (colour, dashes, width)."""
+    return {"color": COLORS[i % len(COLORS)], "ls": DASHES[i % len(DASHES)], "lw": 1.3, "zorder": 3}
+
+
+@dataclass(frozen=True)
+class Secondary:
+    """A secondary y-axis: ``label`` and the maps between the primary unit and its unit."""
+
+    label: str
+    forward: Callable[[np.ndarray], np.ndarray]
+    inverse: Callable[[np.ndarray], np.ndarray]
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight")
     plt.close(fig)
     return path
 
 
+def _legend_below(fig, handles, labels) -> None:
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 4),
+                   frameon=False)
+
+
 def memberships(sets: FuzzyPartition, lo: float, hi: float, xlabel: str, title: str, path: Path) -> Path:
-    """Membership functions of one input over ``[lo, hi]`` (Fig. 5(a), (b))."""
+    """Membership functions of one input over ``[lo, hi]`` (Fig. 5(a), (b)); legend outside."""
     x = np.linspace(lo, hi, 801)
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    for m in sets.memberships:
-        ax.plot(x, m(x), label=m.label)
-    ax.set(xlabel=xlabel, ylabel="membership", title=title, ylim=(-0.02, 1.05))
-    ax.legend(fontsize=8, loc="center right")
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(7.5, 3.0), layout="constrained")
+        for i, m in enumerate(sets.memberships):
+            ax.plot(x, m(x), label=m.label, **{**run_style(i), "lw": 1.6})
+        ax.set(xlabel=xlabel, ylabel="membership (1)", title=title, ylim=(-0.02, 1.05), xlim=(lo, hi))
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+        return _save(fig, path)
+
+
+def _limits(t: np.ndarray, ys: Sequence[np.ndarray], skip: float) -> tuple[tuple[float, float] | None, bool]:
+    """y-limits of the data after ``skip`` s, and whether earlier data fall outside them."""
+    late = [y[(t > skip) & np.isfinite(y)] for y in ys]
+    late = [y for y in late if y.size]
+    if t[-1] <= 2 * skip or not late:
+        return None, False
+    lo, hi = min(float(y.min()) for y in late), max(float(y.max()) for y in late)
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+    lo, hi = lo - pad, hi + pad
+    early = [y[(t <= skip) & np.isfinite(y)] for y in ys]
+    clipped = any(y.size and (y.min() < lo or y.max() > hi) for y in early)
+    return ((lo, hi) if clipped else None), clipped
 
 
 def series(recs: Sequence[Recording], labels: Sequence[str], key: str, column: int,
            ylabel: str, title: str, path: Path, *, desired: tuple[str, int] | None = None,
-           desired_value: float | None = None) -> Path:
-    """One column of ``key`` against time for several runs, with the desired signal in a solid line."""
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+           desired_value: float | None = None, error_label: str | None = None,
+           secondary: Secondary | None = None) -> Path:
+    """One column of ``key`` against time for several runs (module docstring's rules).
+
+    ``desired``: (array, column) of the desired signal (or a constant ``desired_value``);
+    with one, an error panel ``|x - x_d|`` (log scale) labelled ``error_label`` is drawn.
+    ``secondary``: a second y-axis in another unit (e.g. lambda in N).
+    """
+    t = recs[0]["t"]
+    ys = [rec[key][:, column] for rec in recs]
+    ts = [rec["t"] for rec in recs]
+    ref = None
     if desired is not None:
-        ax.plot(recs[0]["t"], recs[0][desired[0]][:, desired[1]], "k-", lw=1.2, label="desired")
-    if desired_value is not None:
-        ax.axhline(desired_value, color="k", lw=1.2, label="desired")
-    for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
-        ax.plot(rec["t"], rec[key][:, column], linestyle=STYLES[i % len(STYLES)], lw=1.1, label=label)
-    ax.set(xlabel="t (s)", ylabel=ylabel, title=title)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+        ref = recs[0][desired[0]][:, desired[1]]
+    elif desired_value is not None:
+        ref = np.full_like(t, desired_value, dtype=float)
+    ylim, clipped = _limits(t, ys + ([ref] if ref is not None else []), STARTUP)
+    widths = [3.0] + ([0.9] if clipped else []) + ([2.0] if ref is not None else [])
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, len(widths), figsize=(2.6 * sum(widths) / 1.6 + 1.0, 3.2),
+                                 gridspec_kw={"width_ratios": widths}, layout="constrained",
+                                 squeeze=False)
+        axes = list(axes[0])
+        ax = axes.pop(0)
+        start = axes.pop(0) if clipped else None
+        err_ax = axes.pop(0) if ref is not None else None
+        for a in [ax] + ([start] if start is not None else []):
+            if ref is not None:
+                a.plot(t, ref, label="desired", **DESIRED)
+            for i, (ti, y) in enumerate(zip(ts, ys, strict=True)):
+                a.plot(ti, y, label=labels[i], **run_style(i))
+        ax.set(xlabel="t (s)", ylabel=ylabel, xlim=(t[0], t[-1]))
+        ax.set_title(title + (f"  (y-scale from t > {STARTUP:g} s)" if clipped else ""))
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+        if secondary is not None:
+            ax.secondary_yaxis("right", functions=(secondary.forward, secondary.inverse)).set_ylabel(
+                secondary.label)
+        if start is not None:
+            start.set(xlim=(t[0], STARTUP), xlabel="t (s)", title=f"start-up, 0-{STARTUP:g} s, full scale")
+        if err_ax is not None:
+            for i, (rec, ti, y) in enumerate(zip(recs, ts, ys, strict=True)):
+                r = (rec[desired[0]][:, desired[1]] if desired is not None else
+                     np.full_like(ti, desired_value, dtype=float))
+                e = np.abs(y - r)
+                err_ax.semilogy(ti, np.where(e > 0, e, np.nan), **{**run_style(i), "lw": 1.0})
+            err_ax.set(xlabel="t (s)", ylabel=error_label or f"|error| ({_unit(ylabel)})",
+                       title="tracking error (log scale)", xlim=(t[0], t[-1]))
+        handles, names = ax.get_legend_handles_labels()
+        _legend_below(fig, handles, names)
+        return _save(fig, path)
 
 
-def path_xy(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path) -> Path:
-    """Contact-point path in the plane (Example 2)."""
-    fig, ax = plt.subplots(figsize=(5, 5))
-    for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
-        ax.plot(rec["q"][:, 0], rec["q"][:, 1], linestyle=STYLES[i % len(STYLES)], label=label)
-    ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+def _unit(label: str) -> str:
+    """The unit in a label's last parentheses: ``"q1 (rad)"`` -> ``"rad"``."""
+    if label.endswith(")") and "(" in label:
+        return label[label.rindex("(") + 1:-1]
+    return "same unit"
+
+
+def path_xy(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path, *,
+            x: int = 0, y: int = 1) -> Path:
+    """Path of ``q[x], q[y]`` in the plane (Example 2: the contact point), start marked."""
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(5.2, 5.2), layout="constrained")
+        for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
+            q = rec["q"]
+            ax.plot(q[:, x], q[:, y], label=label, **run_style(i))
+            ax.plot(q[-1, x], q[-1, y], "o", color=run_style(i)["color"], ms=4)
+        ax.plot(recs[0]["q"][0, x], recs[0]["q"][0, y], "k*", ms=8, label="start")
+        ax.set(xlabel="x (m)", ylabel="y (m)", title=title + " (dots: end)")
+        ax.set_aspect("equal", adjustable="datalim")
+        handles, names = ax.get_legend_handles_labels()
+        _legend_below(fig, handles, names)
+        return _save(fig, path)
 
 
 def slip(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path) -> Path:
-    """Slip speed ``|v_contact|`` of each rolling contact (as the metrics table measures it)."""
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
-        speeds = per_contact_norm(rec["slip"])
-        for k in range(speeds.shape[1]):
-            name = label if speeds.shape[1] == 1 else f"{label}, contact {k}"
-            ax.plot(rec["t"], speeds[:, k], linestyle=STYLES[(i + k) % len(STYLES)], label=name)
-    ax.set(xlabel="t (s)", ylabel="slip speed (m/s)", title=title)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    return _save(fig, path)
+    """Slip speed ``|v_contact|`` of each rolling contact (as the metrics table measures it),
+    on a log scale, each contact named by its geom pair."""
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(7.5, 3.2), layout="constrained")
+        k_style = 0
+        for rec, label in zip(recs, labels, strict=True):
+            speeds = per_contact_norm(rec["slip"])
+            pairs = rec.metadata["arrays"].get("normal_force", {}).get("labels") or [
+                f"contact {k}" for k in range(speeds.shape[1])]
+            for k in range(speeds.shape[1]):
+                name = label if speeds.shape[1] == 1 else f"{label}, {pairs[k]}"
+                s = speeds[:, k]
+                ax.semilogy(rec["t"], np.where(s > 0, s, np.nan), label=name,
+                            **{**run_style(k_style), "lw": 1.0})
+                k_style += 1
+        ax.set(xlabel="t (s)", ylabel="slip speed (m/s, log scale)", title=title,
+               xlim=(recs[0]["t"][0], recs[0]["t"][-1]))
+        handles, names = ax.get_legend_handles_labels()
+        _legend_below(fig, handles, names)
+        return _save(fig, path)

@@ -167,7 +167,7 @@ def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec
               jobs: int | None = None, report: Reporter | None = stderr_report,
               engine: str = "compiled", manifest: Manifest | None = None) -> list[dict]:
     """Each controller on ``plant`` under ``task`` into ``out/<plant name>``; the rows."""
-    from ..report.plant_figures import figures
+    from ..report.plant_figures import comparison, figures
 
     labels = [c.label for c in controllers]
     if len(set(labels)) != len(labels):
@@ -182,4 +182,6 @@ def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec
     if plots:
         for r in runs:
             figures(recs[r.case], r.case, folder / "figures")
+        if len(runs) > 1:
+            comparison({r.case: recs[r.case] for r in runs}, folder / "figures")
     return rows

@@ -81,6 +81,52 @@ class Recording:
             np.savez(f, metadata=np.array(json.dumps(self.metadata, indent=1)), **self.arrays)
         return path
 
+    def _columns(self, name: str) -> list[str]:
+        """Column labels of array ``name`` (its metadata labels, else indices)."""
+        a = self.arrays[name]
+        width = int(np.prod(a.shape[1:])) if a.ndim > 1 else 1
+        labels = self.metadata.get("arrays", {}).get(name, {}).get("labels") or []
+        if len(labels) != width:
+            labels = [str(i) for i in range(width)]
+        return labels
+
+    def to_pandas(self):
+        """One ``pandas.DataFrame`` indexed by ``t`` (s): a column ``"<array>[<label>]"`` per
+        column of every array (the ``[data]`` extra); units in ``df.attrs["units"]``."""
+        import pandas as pd
+
+        cols, units = {}, {}
+        for name, a in self.arrays.items():
+            if name == "t":
+                continue
+            flat = a.reshape(len(a), -1)
+            for j, label in enumerate(self._columns(name)):
+                cols[f"{name}[{label}]"] = flat[:, j]
+            units[name] = self.metadata.get("arrays", {}).get(name, {}).get("unit", "")
+        df = pd.DataFrame(cols, index=pd.Index(self.arrays["t"], name="t"))
+        df.attrs["units"] = units
+        return df
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with dimension ``t`` (s) and one labelled dimension per array
+        (``<array>_col``, coordinates from the metadata labels), each variable's ``units`` and
+        the run's identity in the attributes (the ``[data]`` extra). Write it with
+        ``ds.to_netcdf(path)`` (needs a NetCDF engine such as netCDF4 or scipy)."""
+        import xarray as xr
+
+        data = {}
+        for name, a in self.arrays.items():
+            if name == "t":
+                continue
+            flat = a.reshape(len(a), -1)
+            dim = f"{name}_col"
+            unit = self.metadata.get("arrays", {}).get(name, {}).get("unit", "")
+            data[name] = xr.DataArray(flat, dims=("t", dim), coords={dim: self._columns(name)},
+                                      attrs={"units": unit})
+        attrs = {k: str(self.metadata.get(k, "")) for k in ("example", "case", "law", "status",
+                                                            "afc_mj_version", "mujoco_version")}
+        return xr.Dataset(data, coords={"t": ("t", self.arrays["t"], {"units": "s"})}, attrs=attrs)
+
     @classmethod
     def load(cls, path: str | Path) -> Recording:
         with np.load(path) as z:

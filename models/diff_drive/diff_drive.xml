@@ -78,6 +78,10 @@
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+    <!-- Visual only: a sky gradient from light blue (top) to near black (bottom); 256 x 1536 px
+         is six 256 px faces of the skybox. -->
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.6 0.8" rgb2="0.05 0.05 0.1"
+             width="256" height="1536"/>
   </asset>
 
   <worldbody>
@@ -100,6 +104,12 @@
     <body name="carriage_x">
       <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-9 1e-9 1e-9"/>
       <joint name="x" type="slide" axis="1 0 0"/>
+      <!-- Visual only. Camera "track" (mode trackcom): follows the robot's centre of mass
+           (the axle midpoint; the carriages weigh 1e-9 kg) at a fixed world offset
+           (-1.2, -1.2, +0.9) m from it (xyaxes: x = (1, -1, 0)/sqrt(2), y from the view
+           direction). -->
+      <camera name="track" mode="trackcom" pos="-1.2 -1.2 1.0"
+              xyaxes="0.707107 -0.707107 0 0.331295 0.331295 0.883452"/>
       <body name="carriage_y">
         <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-9 1e-9 1e-9"/>
         <joint name="y" type="slide" axis="0 1 0"/>

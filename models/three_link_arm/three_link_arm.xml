@@ -37,7 +37,49 @@
     <motor gear="1" ctrllimited="false"/>
   </default>
 
+  <!-- Visual only: capsules drawn with 8 slices and 4 stacks instead of MuJoCo's 28 and 16,
+       which makes the 72 capsules of the circle below 3x cheaper to render in software
+       (llvmpipe: 13 ms instead of 38 ms per 640 x 480 frame); the rods are a few pixels wide,
+       so nothing is lost. -->
+  <visual>
+    <quality numslices="8" numstacks="4"/>
+  </visual>
+
+  <!-- Visual only (rendering, afc_mj/render.py): a grid backdrop behind the arm's plane. Nothing
+       here has mass or collides, so the dynamics are those of the model without it
+       (tests/test_render.py compares them bit for bit). -->
+  <asset>
+    <!-- The same blue checker (colours, 512 px) as the floors of wheel.xml and diff_drive.xml,
+         so every plant renders in one style. -->
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+             width="512" height="512"/>
+    <!-- texrepeat 1 per m with texuniform: one checker square per 0.5 m of the plane. -->
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+  </asset>
+
   <worldbody>
+    <!-- Visual only. Camera "plane": 4 m above the circle's centre c = (0.4, 0.4), looking down
+         -z at the arm's plane with world +y (against gravity) up; fovy 45 deg shows +-1.66 m
+         about c, enough for the ring (r = 0.95 m) and the base inside it. -->
+    <camera name="plane" pos="0.4 0.4 4" fovy="45"/>
+    <!-- A light shining down -z onto the plane (directional, so its pos only places it; no
+         shadows: the arm lies in the plane). -->
+    <light name="key" pos="0 0 8" dir="0 0 -1" directional="true" castshadow="false"/>
+    <!-- Backdrop 0.1 m behind the arm's plane (z = 0), 3 m half-size: contype/conaffinity 0
+         (never collides; contacts are disabled anyway), group 2 (a visual group). -->
+    <geom name="backdrop" type="plane" pos="0.4 0.4 -0.1" size="3 3 0.5" material="grid" mass="0"
+          contype="0" conaffinity="0" group="2"/>
+    <!-- The circle |p - c| = r = 0.95 m, c = (0.4, 0.4) m (three_link_arm.toml's target), drawn
+         as 72 chords: capsules of radius 0.01 m from angle -pi/72 to pi/72 about c (endpoints
+         r cos(pi/72), +-r sin(pi/72)), repeated every 2 pi / 72 rad. Orange (rgba), massless,
+         contact-free, group 2. -->
+    <frame pos="0.4 0.4 0">
+      <replicate count="72" euler="0 0 0.08726646259971647">
+        <geom name="circle_arc" type="capsule" size="0.01"
+              fromto="0.9490958105027648 -0.041438417997069196 0 0.9490958105027648 0.041438417997069196 0"
+              rgba="0.95 0.6 0.1 1" mass="0" contype="0" conaffinity="0" group="2"/>
+      </replicate>
+    </frame>
     <!-- Joint q1 sits at the world origin; this site only marks it. -->
     <site name="base" pos="0 0 0" size="0.02"/>
     <!-- Centre c = (0.4, 0.4) m of the circle, fixed in the world. Chosen (with r and the

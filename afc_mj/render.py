@@ -1,0 +1,660 @@
+"""Replay a recording as a video, headless: the plant, its constraint force and its reference.
+
+    afc-mj render RECORDING.npz [--out run.mp4] [--fps 30] [--camera NAME]
+                  [--width 640 --height 480] [--shadows]
+
+Every recording holds the full ``qpos`` of every row and, in its metadata, the plant spec
+and the MJCF text it ran (so a recording renders on its own, wherever it was made). A
+frame shows, at the rows nearest to ``t = i / fps``:
+
+* the plant, seen from the model's first named camera (``--camera`` for another; the free
+  camera when the model has none). The bundled models have one: ``plane`` for the arms (the
+  circle drawn), ``track`` (following the centre of mass) for the rolling plants;
+* the constraint force as red arrows, labelled with their magnitude in N: for a holonomic
+  plant the force of each tendon equality along the tendon at its last point (the end
+  effector; ``lambda_newton``, +f pushes the end effector away along the tendon, as
+  ``J^T f``), for a rolling plant the tangential contact force ``lambda = (f_x, f_y)`` of
+  each pair at its contact point. Joint, connect and weld equalities get no arrow (their
+  force is not a point force along a known line). A caption at the bottom left gives the
+  case, the time, the values in the plant's units (e.g. the paper's lambda of
+  ``phi = l^2 - r^2`` in Example 1, and the same force in N) and the arrows' common scale:
+  ``ARROW_FRACTION`` of the model's extent stands for the 95th percentile of the run's
+  force magnitudes (longer arrows are clipped at twice that; their labels keep the value);
+* the reference as a translucent blue ghost, a little fatter than the plant and a little
+  behind it (a halo while the plant tracks, a separate figure where it does not): the plant
+  posed with its free coordinates at ``q_ref``. For a holonomic plant the dependent
+  coordinates are solved onto the model's (nominal) constraint, so on a perturbed surface
+  the ghost stays on the drawn circle while the plant follows the moving one; for a rolling
+  plant they are integrated along the reference (``qd = R(q) zd_ref``, explicit Euler at
+  the control period from the initial state), and the paths travelled by the plant (red)
+  and the ghost (blue) are drawn on the ground.
+
+Rendering is headless: :func:`gl_backend` picks EGL, else OSMesa (``MUJOCO_GL`` when set),
+probing each in a subprocess first, so a broken driver gives a one-line error instead of a
+crash. Frames are deterministic (the same recording and options give the same bytes).
+The ``.mp4`` (H.264, yuv420p) needs the ``[video]`` extra: ``imageio`` and
+``imageio-ffmpeg`` (which ships its own ffmpeg).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .physics.build import build_plant
+from .physics.geometry import efc_jacobian
+from .run.recording import Recording
+from .specs.errors import SpecError
+from .specs.plant import HolonomicConstraint, PlantSpec, RollingConstraint
+
+# Arrow length of the reference force, as a fraction of model.stat.extent: arms (the arrow
+# sits on the circle, inside the view) and rolling plants (seen from farther away).
+ARROW_FRACTION = {"holonomic": 0.2, "nonholonomic": 0.5}
+GHOST_RGBA = (0.3, 0.75, 1.0, 0.5)  # translucent blue
+GHOST_RADIUS = 2.5  # ghost capsules (rods) are this much thicker than the plant's
+GHOST_SCALE = 1.06  # and its other geoms this much larger, so a tracking plant shows a halo
+ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
+PATH_RGBA = {"plant": (0.9, 0.2, 0.2, 1.0), "reference": (0.25, 0.7, 1.0, 1.0)}
+CAPTION_LINE_PX = 16  # caption line spacing, pixels (MuJoCo's font at scale 100)
+MAX_PATH_POINTS = 400  # points per drawn path (older points are thinned)
+_BACKENDS = ("egl", "osmesa")
+_PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); "
+          "r.update_scene(mujoco.MjData(r.model)); r.render()")
+
+
+class RenderError(RuntimeError):
+    """Rendering is impossible here or the request is invalid (one-line message)."""
+
+
+# --------------------------------------------------------------------------- GL backend
+
+
+def _probe(backend: str) -> str | None:
+    """None if a MuJoCo renderer works with ``MUJOCO_GL=backend`` in a fresh process, else why."""
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
+    env["MUJOCO_GL"] = backend
+    try:
+        done = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                              text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        return str(err)
+    if done.returncode == 0:
+        return None
+    lines = [ln for ln in done.stderr.strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else f"exit status {done.returncode}"
+
+
+@functools.cache
+def gl_backend() -> str:
+    """The headless OpenGL backend for ``mujoco.Renderer``, chosen once per process.
+
+    ``MUJOCO_GL`` if set, else ``egl``, else ``osmesa``: the first whose probe renders. It is
+    installed in this process even when ``mujoco`` was imported before (MuJoCo reads
+    ``MUJOCO_GL`` at import) and exported to child processes. Raises :class:`RenderError`.
+    """
+    requested = os.environ.get("MUJOCO_GL", "").strip().lower()
+    errors = []
+    for backend in (requested,) if requested else _BACKENDS:
+        why = _probe(backend)
+        if why is None:
+            _install(backend)
+            return backend
+        errors.append(f"MUJOCO_GL={backend}: {' '.join(why.split())}")
+    raise RenderError("no headless OpenGL for MuJoCo (" + "; ".join(errors) + "); install EGL "
+                      "(libegl1) or OSMesa (libosmesa6), or set MUJOCO_GL")
+
+
+def _install(backend: str) -> None:
+    from mujoco.rendering.classic import gl_context
+
+    if backend in _BACKENDS:
+        try:
+            context = importlib.import_module(f"mujoco.{backend}").GLContext
+        except ImportError as err:
+            raise RenderError(f"MUJOCO_GL={backend}: {' '.join(str(err).split())}") from None
+        gl_context.GLContext = context  # MuJoCo chose its backend at import time
+    os.environ["MUJOCO_GL"] = backend
+
+
+# --------------------------------------------------------------------------- specs and models
+
+
+def plant_spec_from_json(d: dict) -> PlantSpec:
+    """The :class:`PlantSpec` of a recording's ``metadata["plant"]`` (``spec_json``'s inverse)."""
+    c = d["constraint"]
+    if d["kind"] == "holonomic":
+        targets = c.get("targets")
+        constraint = HolonomicConstraint(
+            equalities=tuple(c["equalities"]), units=c["units"], geometry=c["geometry"],
+            targets=None if targets is None else tuple(targets),
+            project_initial=bool(c["project_initial"]))
+    else:
+        constraint = RollingConstraint(contacts=tuple(tuple(p) for p in c["contacts"]))
+    return PlantSpec(name=d["name"], mjcf=Path(d["mjcf"]), kind=d["kind"],
+                     joints=tuple(d["joints"]), actuators=tuple(d["actuators"]),
+                     free=tuple(d["free"]), constraint=constraint, keyframe=d["keyframe"],
+                     control_dt=float(d["control_dt"]), regressor=d.get("regressor"),
+                     source=d.get("source", "<recording>"))
+
+
+def recording_model(rec: Recording) -> mujoco.MjModel:
+    """The model a recording ran: its MJCF text (``metadata["sources"]["mjcf"]``), else the file."""
+    text = (rec.metadata.get("sources") or {}).get("mjcf")
+    path = Path(rec.metadata["plant"]["mjcf"])
+    if text:
+        try:
+            return mujoco.MjModel.from_xml_string(text)
+        except ValueError:
+            pass  # e.g. an MJCF with file assets: compile it from its folder
+    if not path.is_file():
+        raise RenderError(f"the recording holds no usable MJCF text and {path} does not exist")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as err:
+        raise RenderError(f"MuJoCo could not compile {path.name}: {' '.join(str(err).split())}") from None
+
+
+# --------------------------------------------------------------------------- reference ghost
+
+
+def _dependent(plant) -> np.ndarray:
+    return np.setdiff1d(np.arange(plant.n), plant.free)
+
+
+def holonomic_pose(plant, qpos: np.ndarray, q_ref: np.ndarray, *, iterations: int = 30) -> np.ndarray:
+    """``qpos`` with the free coordinates at ``q_ref`` and the dependent ones solved onto the
+    model's equality constraints (Newton from ``qpos``; uses ``plant.data`` as scratch)."""
+    m, d = plant.model, plant.data
+    dep = _dependent(plant)
+    d.qpos[:] = qpos
+    d.qpos[plant.qadr[plant.free]] = q_ref
+    eq = np.asarray(plant.eq_ids)
+    for _ in range(iterations):
+        mujoco.mj_fwdPosition(m, d)
+        rows = np.flatnonzero((d.efc_type[:d.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY))
+                              & np.isin(d.efc_id[:d.nefc], eq))
+        r = d.efc_pos[rows]
+        if rows.size == 0 or np.abs(r).max() < 1e-12:
+            break
+        J = efc_jacobian(m, d, rows)[:, plant.vadr]
+        step, *_ = np.linalg.lstsq(J[:, dep], r, rcond=None)
+        d.qpos[plant.qadr[dep]] -= step
+    return d.qpos.copy()
+
+
+def rolling_step(plant, qpos: np.ndarray, q_ref: np.ndarray, zd_ref: np.ndarray, dt: float) -> np.ndarray:
+    """One explicit Euler step of the reference ghost of a rolling plant: the dependent
+    coordinates move by ``dt R(q) zd_ref``, the free ones are set to ``q_ref`` (the value at
+    the end of the step). Uses ``plant.data`` as scratch; a lost contact holds the ghost."""
+    d = plant.data
+    out = qpos.copy()
+    d.qpos[:] = qpos
+    try:
+        qd = plant.R() @ zd_ref
+    except SpecError:
+        qd = np.zeros(plant.n)
+    dep = _dependent(plant)
+    out[plant.qadr[dep]] += dt * qd[dep]
+    out[plant.qadr[plant.free]] = q_ref
+    return out
+
+
+# --------------------------------------------------------------------------- drawing
+
+
+def _add_geom(scene: mujoco.MjvScene, kind: int, rgba: Sequence[float]):
+    if scene.ngeom >= scene.maxgeom:
+        return None
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                        np.asarray(rgba, dtype=np.float32))
+    scene.ngeom += 1
+    return g
+
+
+def _label(scene: mujoco.MjvScene, pos: np.ndarray, text: str) -> None:
+    g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_LABEL), (1, 1, 1, 1))
+    if g is not None:
+        g.pos[:] = pos
+        g.label = text[:99]
+
+
+class Painter:
+    """Frames of one plant: the state, the constraint-force arrows, the reference ghost.
+
+    Parameters
+    ----------
+    spec:
+        The plant spec; the painter builds its own plant on ``model`` (default: compile
+        ``spec.mjcf``), so it never touches a simulation's ``MjData``.
+    width, height:
+        Frame size in pixels (even, for H.264).
+    camera:
+        A camera name of the model; default its first camera, or the free camera.
+    force_ref:
+        The force (N) drawn as an arrow of ``ARROW_FRACTION * model.stat.extent``; None: the
+        first non-zero force drawn.
+    shadows:
+        Draw shadows (several times slower; off by default).
+    """
+
+    def __init__(self, spec: PlantSpec, *, model: mujoco.MjModel | None = None, width: int = 640,
+                 height: int = 480, camera: str | None = None, force_ref: float | None = None,
+                 shadows: bool = False):
+        if width < 2 or height < 2 or width % 2 or height % 2:
+            raise RenderError(f"frame size must be even and at least 2 x 2 pixels, got {width} x {height}")
+        self.plant = build_plant(spec, model=model, check=False)
+        m = self.model = self.plant.model
+        self.kind = spec.kind
+        self.camera = self._camera(camera)
+        m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
+        m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
+        gl_backend()
+        font = mujoco.mjtFontScale.mjFONTSCALE_100 if height <= 720 else mujoco.mjtFontScale.mjFONTSCALE_150
+        try:
+            self.renderer = mujoco.Renderer(m, height, width, font_scale=font)
+        except Exception as err:  # the GL context or framebuffer could not be made
+            raise RenderError(f"cannot create a MuJoCo renderer: {' '.join(str(err).split())}") from None
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
+        self.option = mujoco.MjvOption()
+        self.perturb = mujoco.MjvPerturb()
+        self.data = mujoco.MjData(m)
+        self.ghost = mujoco.MjData(m)
+        self.arrow_length = ARROW_FRACTION[spec.kind] * float(m.stat.extent)
+        self.force_ref = force_ref
+        self.paths: dict[str, list[np.ndarray]] = {"plant": [], "reference": []}
+        self._tendons = self._force_tendons()
+
+    def _camera(self, name: str | None) -> int:
+        m = self.model
+        if name is None:
+            return 0 if m.ncam else -1
+        cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
+        if cam < 0:
+            names = [m.camera(i).name for i in range(m.ncam)]
+            raise RenderError(f"--camera: the model has no camera named {name!r} (it has: "
+                              f"{', '.join(names) or 'none; omit --camera for the free camera'})")
+        return cam
+
+    def _force_tendons(self) -> list[int | None]:
+        """Per holonomic constraint row: the tendon whose line carries its force, or None."""
+        if self.kind != "holonomic":
+            return []
+        m, out = self.model, []
+        for e in self.plant.eq_ids:
+            t = int(m.eq_type[e])
+            if t == int(mujoco.mjtEq.mjEQ_TENDON) and m.eq_obj2id[e] < 0:
+                out.append(int(m.eq_obj1id[e]))
+            else:
+                rows = {int(mujoco.mjtEq.mjEQ_CONNECT): 3, int(mujoco.mjtEq.mjEQ_WELD): 6}.get(t, 1)
+                out.extend([None] * rows)
+        return out
+
+    def reset_paths(self) -> None:
+        self.paths = {"plant": [], "reference": []}
+
+    # --- arrows --------------------------------------------------------------------------
+
+    def _arrows(self, forces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(point, force vector in N) per drawn force at the state in ``self.data``."""
+        d = self.data
+        out = []
+        if self.kind == "holonomic":
+            for row, tendon in enumerate(self._tendons):
+                if tendon is None or row >= len(forces):
+                    continue
+                adr, num = int(d.ten_wrapadr[tendon]), int(d.ten_wrapnum[tendon])
+                if num < 2:
+                    continue
+                pts = d.wrap_xpos.reshape(-1, 3)
+                p0, p1 = pts[adr + num - 2], pts[adr + num - 1]
+                u = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-12)
+                out.append((p1.copy(), forces[row] * u))  # J^T f: +f lengthens the tendon
+            return out
+        pairs = self.plant.pairs
+        for k, (a, b) in enumerate(pairs):
+            for i in range(d.ncon):
+                if {int(d.contact.geom1[i]), int(d.contact.geom2[i])} == {a, b}:
+                    f = np.array([forces[2 * k], forces[2 * k + 1], 0.0])
+                    lift = np.array([0.0, 0.0, 0.02 * float(self.model.stat.extent)])
+                    out.append((d.contact.pos[i] + lift, f))  # above the ground, not in it
+                    break
+        return out
+
+    def _draw_arrows(self, scene, arrows, labels: Sequence[str]) -> None:
+        if self.force_ref is None:
+            mags = [np.linalg.norm(f) for _, f in arrows if np.linalg.norm(f) > 0]
+            if not mags:
+                return
+            self.force_ref = float(mags[0])
+        scale = self.arrow_length / self.force_ref  # m per N
+        width = 0.02 * float(self.model.stat.extent)
+        for (p, f), text in zip(arrows, labels, strict=False):
+            mag = float(np.linalg.norm(f))
+            if not np.isfinite(mag) or mag == 0.0:
+                continue
+            length = min(scale * mag, 2 * self.arrow_length)
+            tip = p + f / mag * length
+            g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_ARROW), ARROW_RGBA)
+            if g is None:
+                return
+            mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), width, p, tip)
+            _label(scene, 0.5 * (p + tip), text)  # the text runs right of its point
+
+    # --- ghost and paths -----------------------------------------------------------------
+
+    def _draw_ghost(self, scene, qpos: np.ndarray) -> None:
+        """The model's moving geoms at ``qpos``, translucent, a little fatter and a little
+        behind the plant (away from the camera): a halo around the plant while it tracks,
+        a separate figure where it does not."""
+        m, g = self.model, self.ghost
+        g.qpos[:] = qpos
+        mujoco.mj_kinematics(m, g)
+        mujoco.mj_comPos(m, g)
+        mujoco.mj_tendon(m, g)
+        n0 = scene.ngeom
+        mujoco.mjv_addGeoms(m, g, self.option, self.perturb, int(mujoco.mjtCatBit.mjCAT_DYNAMIC), scene)
+        shift = np.asarray(scene.camera[0].forward, dtype=float) * 0.02 * float(m.stat.extent)
+        capsule = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+        for i in range(n0, scene.ngeom):
+            geom = scene.geoms[i]
+            geom.rgba[:] = GHOST_RGBA
+            geom.pos[:] = np.asarray(geom.pos) + shift
+            if geom.type == capsule:  # scene capsules: size = (radius, radius, half-length)
+                geom.size[:2] = np.asarray(geom.size[:2]) * GHOST_RADIUS
+            elif geom.type < int(mujoco.mjtGeom.mjNGEOMTYPES):
+                geom.size[:] = np.asarray(geom.size) * GHOST_SCALE
+            geom.label = ""
+
+    def _path_point(self, data: mujoco.MjData) -> np.ndarray:
+        """Ground point under the first rolling pair's body (its path is drawn)."""
+        body = int(self.model.geom_bodyid[self.plant.pairs[0][0]])
+        p = data.xpos[body].copy()
+        p[2] = 0.005 * float(self.model.stat.extent)  # just above the ground plane z = 0
+        return p
+
+    def _draw_paths(self, scene) -> None:
+        for name, pts in self.paths.items():
+            if len(pts) > MAX_PATH_POINTS:
+                pts[:] = pts[::2]
+            for a, b in zip(pts[:-1], pts[1:], strict=True):
+                g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_LINE), PATH_RGBA[name])
+                if g is None:
+                    return
+                mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_LINE), 2.0, a, b)
+
+    # --- one frame -----------------------------------------------------------------------
+
+    def render(self, qpos: np.ndarray, *, forces: np.ndarray | None = None,
+               labels: Sequence[str] = (), ghost_qpos: np.ndarray | None = None,
+               text: str | Sequence[str] = ()) -> np.ndarray:
+        """One frame ``(height, width, 3)`` uint8 of the plant at ``qpos``.
+
+        ``forces``: per constraint row, N (holonomic: tendon force; rolling: ``f_x, f_y``
+        per pair), drawn as arrows labelled by ``labels``; ``ghost_qpos``: the reference
+        pose; ``text``: caption lines at the bottom left (the first at the bottom).
+        """
+        m, d = self.model, self.data
+        d.qpos[:] = qpos
+        mujoco.mj_fwdPosition(m, d)  # kinematics, tendons, contacts, tracking cameras
+        r = self.renderer
+        r.update_scene(d, camera=self.camera, scene_option=self.option)
+        scene = r.scene
+        if self.kind == "nonholonomic":
+            self.paths["plant"].append(self._path_point(d))
+            if ghost_qpos is not None:
+                self.ghost.qpos[:] = ghost_qpos
+                mujoco.mj_kinematics(m, self.ghost)
+                self.paths["reference"].append(self._path_point(self.ghost))
+            self._draw_paths(scene)
+        if ghost_qpos is not None:
+            self._draw_ghost(scene, ghost_qpos)
+        if forces is not None:
+            self._draw_arrows(scene, self._arrows(np.nan_to_num(np.asarray(forces, dtype=float))), labels)
+        if text:
+            self._caption(scene, [text] if isinstance(text, str) else list(text))
+        return r.render()
+
+    def _caption(self, scene, lines: Sequence[str]) -> None:
+        """Text lines at the bottom left of the frame, the first at the bottom."""
+        cam = scene.camera[0]
+        fwd, up = np.asarray(cam.forward, dtype=float), np.asarray(cam.up, dtype=float)
+        right = np.cross(fwd, up)
+        near = float(cam.frustum_near)
+        tan_v = float(cam.frustum_top) / near
+        dist = 20.0 * near  # in front of everything (labels are depth-tested)
+        eye = 0.5 * (np.asarray(scene.camera[0].pos) + np.asarray(scene.camera[1].pos))  # not one eye
+        aspect = self.renderer.width / self.renderer.height
+        step = 2.0 * CAPTION_LINE_PX / self.renderer.height  # of the half-height
+        for i, line in enumerate(lines):
+            v = -0.92 + 0.02 + i * step
+            pos = (eye + dist * fwd + v * dist * tan_v * up
+                   - 0.97 * dist * tan_v * aspect * right)
+            _label(scene, pos, line)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+# --------------------------------------------------------------------------- recordings
+
+
+def frame_rows(t: np.ndarray, fps: float, dt: float) -> np.ndarray:
+    """Row indices nearest to ``i / fps`` for ``i = 0, 1, ...`` up to the last row."""
+    if not (math.isfinite(fps) and fps > 0):
+        raise RenderError(f"--fps must be a positive number, got {fps}")
+    n = len(t)
+    if n == 0:
+        raise RenderError("the recording has no rows")
+    count = int(math.floor((n - 1) * dt * fps + 1e-9)) + 1
+    return np.minimum(np.rint(np.arange(count) / (fps * dt)).astype(int), n - 1)
+
+
+def _forces(rec: Recording) -> tuple[np.ndarray | None, list[list[str]], list[str]]:
+    """Forces to draw (N, per row), their short labels (per row and arrow), and a caption
+    line per row with the values in the plant's units."""
+    n = len(rec["t"])
+    if rec.metadata["plant"]["kind"] == "nonholonomic":
+        lam = np.nan_to_num(rec["lambda"])
+        wheels = [pair[0] for pair in rec.metadata["plant"]["constraint"]["contacts"]]
+        mags = np.hypot(lam[:, 0::2], lam[:, 1::2])
+        labels = [[f"{m:.2f} N" for m in row] for row in mags]
+        lines = [", ".join(f"{w}: lambda = ({r[2 * k]:.2f}, {r[2 * k + 1]:.2f}) N"
+                           for k, w in enumerate(wheels)) for r in lam]
+        return lam, labels, lines
+    unit = rec.unit("lambda")
+    newton = rec["lambda_newton"] if "lambda_newton" in rec else (
+        rec["lambda"] if unit.startswith("N") else None)
+    if newton is None:
+        return None, [[]] * n, [""] * n
+    newton, lam = np.nan_to_num(newton), np.nan_to_num(rec["lambda"])
+    names = rec.metadata["arrays"]["lambda"].get("labels") or [""] * lam.shape[1]
+    same = unit.startswith("N")
+    labels = [[f"{f:.1f} N" for f in row] for row in newton]
+    lines = [", ".join(f"{e}: {f:.2f} N" if same else f"{e}: lambda = {v:.3f} ({unit}) = {f:.2f} N"
+                       for e, v, f in zip(names, lr, nr, strict=True))
+             for lr, nr in zip(lam, newton, strict=True)]
+    return newton, labels, lines
+
+
+def _force_ref(rec: Recording, forces: np.ndarray) -> float | None:
+    if rec.metadata["plant"]["kind"] == "nonholonomic":
+        mags = np.hypot(forces[:, 0::2], forces[:, 1::2]).ravel()
+    else:
+        mags = np.abs(forces).ravel()
+    mags = mags[np.isfinite(mags) & (mags > 0)]
+    return float(np.percentile(mags, 95)) if mags.size else None
+
+
+def ghost_poses(painter: Painter, rec: Recording, rows: np.ndarray) -> np.ndarray:
+    """Reference poses ``(len(rows), nq)`` at ``rows`` (module docstring)."""
+    plant, qpos = painter.plant, rec["qpos"]
+    if painter.kind == "holonomic":
+        return np.array([holonomic_pose(plant, qpos[k], rec["q_ref"][k]) for k in rows])
+    dt = float(rec.metadata["control_dt"])
+    wanted = {int(k): i for i, k in enumerate(rows)}
+    out = np.empty((len(rows), qpos.shape[1]))
+    g = qpos[0].copy()
+    g[plant.qadr[plant.free]] = rec["q_ref"][0]
+    q_ref, qd_ref = rec["q_ref"], rec["qd_ref"]
+    last = int(rows.max())
+    for k in range(last + 1):
+        if k in wanted:
+            out[[i for i, r in enumerate(rows) if r == k]] = g
+        if k < last:
+            g = rolling_step(plant, g, q_ref[k + 1], qd_ref[k], dt)
+    return out
+
+
+def frames(rec: Recording, *, fps: float = 30.0, width: int = 640, height: int = 480,
+           camera: str | None = None, shadows: bool = False) -> Iterator[np.ndarray]:
+    """The frames ``(height, width, 3)`` uint8 of a recording at ``fps`` (module docstring)."""
+    spec = plant_spec_from_json(rec.metadata["plant"])
+    dt = float(rec.metadata["control_dt"])
+    rows = frame_rows(rec["t"], fps, dt)
+    forces, labels, lines = _forces(rec)
+    painter = Painter(spec, model=recording_model(rec), width=width, height=height, camera=camera,
+                      shadows=shadows, force_ref=None if forces is None else _force_ref(rec, forces))
+    try:
+        ghosts = ghost_poses(painter, rec, rows)
+        scale = ("" if painter.force_ref is None else
+                 f" | arrow {painter.arrow_length:.2f} m = {painter.force_ref:.3g} N")
+        name = f"{rec.metadata.get('case') or rec.metadata.get('controller_class', '')}"
+        t = rec["t"]
+        for i, k in enumerate(rows):
+            yield painter.render(rec["qpos"][k], forces=None if forces is None else forces[k],
+                                 labels=labels[k], ghost_qpos=ghosts[i],
+                                 text=[f"{name} t = {t[k]:.2f} s{scale} | blue: reference", lines[k]])
+    finally:
+        painter.close()
+
+
+def _imageio():
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401 (the ffmpeg binary imageio writes mp4 with)
+    except ImportError:
+        raise RenderError("video output needs the [video] extra: pip install 'afc_mj[video]' "
+                          "(imageio, imageio-ffmpeg)") from None
+    return imageio
+
+
+def render_recording(rec: Recording, out: str | Path, *, fps: float = 30.0, width: int = 640,
+                     height: int = 480, camera: str | None = None, shadows: bool = False) -> Path:
+    """Write the video of ``rec`` to ``out`` (``.mp4``, H.264) atomically; the path.
+
+    Raises :class:`RenderError` (no GL backend, no ``[video]`` extra, a bad camera or size).
+    """
+    imageio = _imageio()
+    out = Path(out)
+    if out.suffix.lower() != ".mp4":
+        raise RenderError(f"--out: the video must be an .mp4 file, got {out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial.mp4")
+    try:
+        writer = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                    pixelformat="yuv420p", macro_block_size=2, quality=7,
+                                    ffmpeg_log_level="error",
+                                    output_params=["-movflags", "+faststart"])
+        try:
+            for frame in frames(rec, fps=fps, width=width, height=height, camera=camera,
+                                shadows=shadows):
+                writer.append_data(frame)
+        finally:
+            writer.close()
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def render_folder(folder: str | Path, **options) -> list[Path]:
+    """Render every recording ``folder/*.npz`` to ``folder/<name>.mp4``; the videos.
+
+    ``options``: those of :func:`render_recording` (``fps``, ``width``, ``height``,
+    ``camera``, ``shadows``). Raises :class:`RenderError`.
+    """
+    videos = []
+    for path in sorted(Path(folder).glob("*.npz")):
+        videos.append(render_recording(_load(path), path.with_suffix(".mp4"), **options))
+    return videos
+
+
+def _load(path: Path) -> Recording:
+    if not Path(path).is_file():
+        raise RenderError(f"{path}: file not found")
+    try:
+        rec = Recording.load(path)
+    except (OSError, ValueError, KeyError) as err:
+        raise RenderError(f"{path}: not a recording: {' '.join(str(err).split())}") from None
+    for need in ("qpos", "t", "q_ref"):
+        if need not in rec:
+            raise RenderError(f"{path}: the recording has no {need!r} array (made before "
+                              "recordings held the full state?)")
+    if "plant" not in rec.metadata or "control_dt" not in rec.metadata:
+        raise RenderError(f"{path}: the recording's metadata has no plant spec")
+    return rec
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _even_pixels(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 2 or value % 2 or value > 8192:
+        raise argparse.ArgumentTypeError(f"must be an even number of pixels in 2..8192, got {text!r}")
+    return value
+
+
+def add_render_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``afc-mj render`` to an ``argparse`` subparsers object; the new parser."""
+    p = subparsers.add_parser("render", help="replay a recording (.npz) as a video (.mp4), headless",
+                              description=__doc__.split("\n\n")[0] + " (needs the [video] extra)")
+    p.add_argument("recording", type=Path, help="a recording (.npz) written by afc-mj run")
+    p.add_argument("--out", type=Path, default=None,
+                   help="the video (.mp4; default: the recording's path with .mp4)")
+    p.add_argument("--fps", type=_positive_float, default=30.0,
+                   help="frames per simulated second (default: 30; real time)")
+    p.add_argument("--camera", default=None,
+                   help="a camera of the model (default: its first, e.g. 'plane' or 'track')")
+    p.add_argument("--width", type=_even_pixels, default=640, help="pixels (even; default: 640)")
+    p.add_argument("--height", type=_even_pixels, default=480, help="pixels (even; default: 480)")
+    p.add_argument("--shadows", action="store_true", help="draw shadows (several times slower)")
+    return p
+
+
+def render_command(args: argparse.Namespace) -> int:
+    """Run ``afc-mj render`` for parsed ``args``; the exit status (2 and one line on errors)."""
+    try:
+        out = args.out or args.recording.with_suffix(".mp4")
+        render_recording(_load(args.recording), out, fps=args.fps, width=args.width,
+                         height=args.height, camera=args.camera, shadows=args.shadows)
+    except (RenderError, SpecError) as err:
+        print(f"afc-mj: error: {err}", file=sys.stderr)
+        return 2
+    print(f"video in {out}")
+    return 0
