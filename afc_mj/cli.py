@@ -15,12 +15,13 @@ import sys
 import traceback
 from pathlib import Path
 
+import mujoco
+
 from . import __version__, paper, render
 from .control.build import ENGINES
 from .physics.mjcf import bundled_plants
 from .report.page import write_report
 from .run import commands
-from .run.output import Manifest
 from .run.runs import WorkerDied
 from .specs.controller import LAWS
 from .specs.errors import SpecError
@@ -46,11 +47,18 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, ``afc-mj: error: ...`` (status 2), like every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"afc-mj: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="afc-mj", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="afc-mj", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"afc-mj {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list the experiments, bundled plants and controllers")
     render.add_render_parser(sub)
     run = sub.add_parser("run", help="run an experiment headless into a folder")
@@ -74,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true",
                      help="replace runs made with other specs, and write into a folder afc-mj "
                           "did not make (see README, 'Output folder')")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    for p in (parser, run):
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks of errors")
     return parser
 
 
@@ -122,6 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.plant is None and (args.task is not None or args.controller is not None):
         parser.error("--task and --controller go with --plant (the paper's experiments fix both)")
     manifest = None
+    debug = getattr(args, "debug", False)
+    # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the current
+    # folder; the plants read MuJoCo's warning counters instead (a fault names the warning).
+    mujoco.set_mju_user_warning(lambda msg: None)
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         if args.plant is None and args.name != "paper" and args.name not in paper.EXAMPLES:
@@ -129,8 +143,14 @@ def main(argv: list[str] | None = None) -> int:
             raise SpecError(f"{args.name}: NAME: unknown experiment; known: {known}")
         if args.plant is not None:
             plant, task, controllers = commands.plant_specs(args.plant, args.task, args.controller)
+            groups = [(plant.name, commands.plant_runs(plant, task, controllers))]
+        else:
+            names = list(paper.EXAMPLES) if args.name == "paper" else [args.name]
+            groups = [(n, commands.paper_runs(n)) for n in names]
         command = ["afc-mj", *(sys.argv[1:] if argv is None else argv)]
-        manifest = Manifest(args.out, overwrite=args.overwrite, command=command)
+        manifest = commands.check_plan(groups, args.out, duration=args.duration,
+                                       engine=args.engine, overwrite=args.overwrite,
+                                       command=command)
         common = dict(duration=args.duration, plots=not args.no_plots, jobs=args.jobs,
                       engine=args.engine, manifest=manifest)
         if args.plant is not None:
@@ -157,12 +177,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"afc-mj: interrupted by {sig.args[0]}; complete files are kept, rerun the same "
               "command to finish", file=sys.stderr)
         return 128 + sig.signum
-    except (SpecError, WorkerDied, render.RenderError) as err:
+    except (SpecError, WorkerDied, render.RenderError, OSError) as err:
         if manifest is not None:
             manifest.finish("failed", str(err))
-        if args.debug:
+        if debug:
             traceback.print_exc()
-        print(f"afc-mj: error: {err}", file=sys.stderr)
+        text = str(err) if not isinstance(err, OSError) else (
+            f"{err.filename or args.out}: cannot write: {err.strerror or err}")
+        print(f"afc-mj: error: {text}", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(err, SpecError) else EXIT_RUN_FAILED
     finally:
         for sig, handler in previous.items():

@@ -22,6 +22,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield Path(tmp)
         os.replace(tmp, path)
+    except OSError as err:  # name the file being written (a full disk names none)
+        Path(tmp).unlink(missing_ok=True)
+        if err.filename is None or str(err.filename) == tmp:
+            raise OSError(err.errno, err.strerror or str(err), str(path)) from None
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

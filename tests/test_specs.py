@@ -178,7 +178,8 @@ BAD_FILES = [
      r"plant.control_dt: control period 0.0015 s must be an integer multiple of the model "
      r"timestep 0.001 s"),
     ("arm_circle", {'name = "arm_circle"': 'name = "../x"'}, None,
-     r"plant.name: must be a plain name \(no path\), got '../x'"),
+     r"plant.name: must be a plain name \(letters, digits, '_', '-', '.', at most 64, no path\), "
+     r"got '../x'"),
     ("arm_circle", None, {'<joint name="q2"/>': '<joint name="q2" type="twist"/>'},
      r"plant.mjcf: MuJoCo could not compile arm_circle.xml: [^\n]*twist[^\n]*$"),
     ("arm_circle", None, {'qpos="0 1.5707963267948966"': 'qpos="0 1.2"'},

@@ -64,6 +64,10 @@ def _diagonal_inertia(plant, spec: ControllerSpec):
                                                                              plant.spec)))
 
 
+# Above this many fuzzy weights a partition is refused: Y alone would need MAX_WEIGHTS x n_out
+# x 8 B per control step (the bundled plants use 50 to 1575).
+MAX_WEIGHTS = 1_000_000
+
 REGRESSORS: dict[str, Callable] = {
     # Case 5 of Example 1: Theta = [m1, m2]; l1, l2, q2* and g measured from the MJCF.
     "two_link_arm": _two_link_arm,
@@ -127,6 +131,15 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
     gravity = a.bound("GR") is not None or (a.bound("Theta") is not None and holonomic)
     letters = ("M", "C", "G") if holonomic else ("M", "C") + (("G",) if gravity else ())
     position, velocity = fuzzy_inputs(pspec, task, spec)
+    n_out, kappa = (len(pspec.joints) if holonomic else len(pspec.free)), len(pspec.free)
+    rules_m = int(np.prod([len(s) for _, s in position], dtype=float))
+    rules_c = rules_m * int(np.prod([len(s) for _, s in velocity] or [1], dtype=float))
+    weights = n_out * (kappa * rules_m + kappa * rules_c + rules_m)
+    if weights > MAX_WEIGHTS:
+        raise spec_error(spec.source, "controller.partition", f"{rules_m} position x "
+                         f"{rules_c // max(rules_m, 1)} velocity rules give {weights:.3g} weights "
+                         f"on plant {pspec.name!r}, above the limit of {MAX_WEIGHTS:.0e}: use "
+                         "fewer sets or fewer inputs")
     joint = None
     if a.bound("Theta") is not None:
         per_block = [g for g, _ in a.bounds if g[:1] in "MCG" and len(g) == 2]

@@ -26,9 +26,9 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec
 from ..specs.toml import load_controller, load_file, load_plant, load_task
-from .output import Manifest
+from .output import Manifest, run_hash
 from .recording import Recording
-from .runs import Reporter, RunSpec, _worker_init, run_all, simulate, stderr_report
+from .runs import Reporter, RunSpec, _worker_init, preflight, run_all, simulate, stderr_report
 
 PAPER = tuple(paper.EXAMPLES)
 
@@ -62,6 +62,20 @@ def paper_runs(example: str) -> list[RunSpec]:
             plants[c.plant] = load_plant(bundled_plants()[c.plant])
         runs.append(RunSpec(plants[c.plant], c.task, c.controller, example, c.name))
     return runs
+
+
+def check_plan(groups: list[tuple[str, list[RunSpec]]], out: Path, *, duration, engine: str,
+               overwrite: bool, command: list[str]) -> Manifest:
+    """Everything before the first simulation: every run's checks (:func:`preflight`), the
+    output folder, and the manifest's reuse policy; then the manifest says ``running``.
+
+    ``groups`` are ``(folder name, runs)`` pairs (the runs of ``out/<folder name>``)."""
+    preflight([r for _, runs in groups for r in runs], duration, engine)
+    manifest = Manifest(out, overwrite=overwrite, command=command)
+    manifest.plan([(f"{name}/{r.case}.npz", run_hash(r, duration, engine))
+                   for name, runs in groups for r in runs])
+    manifest.begin()
+    return manifest
 
 
 def _figures_job(args) -> int:
@@ -162,6 +176,15 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
     return p, t, [replace(base, law=law, name="") for law in laws]
 
 
+def plant_runs(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec]) -> list[RunSpec]:
+    """One run per controller, named by the controller's label (unique)."""
+    labels = [c.label for c in controllers]
+    if len(set(labels)) != len(labels):
+        raise SpecError(f"{plant.source}: controller: two controllers share the name "
+                        f"{labels}; give each a name")
+    return [RunSpec(plant, task, c, plant.name, c.label) for c in controllers]
+
+
 def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec],
               out: str | Path, *, duration: float | None = None, plots: bool = True,
               jobs: int | None = None, report: Reporter | None = stderr_report,
@@ -169,11 +192,7 @@ def run_plant(plant: PlantSpec, task: TaskSpec, controllers: list[ControllerSpec
     """Each controller on ``plant`` under ``task`` into ``out/<plant name>``; the rows."""
     from ..report.plant_figures import comparison, figures
 
-    labels = [c.label for c in controllers]
-    if len(set(labels)) != len(labels):
-        raise SpecError(f"{plant.source}: controller: two controllers share the name "
-                        f"{labels}; give each a name")
-    runs = [RunSpec(plant, task, c, plant.name, c.label) for c in controllers]
+    runs = plant_runs(plant, task, controllers)
     folder = Path(out) / plant.name
     recs = run_all(runs, folder, duration=duration, jobs=jobs, report=report, label=plant.name,
                    engine=engine, manifest=manifest, prefix=f"{plant.name}/")

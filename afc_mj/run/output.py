@@ -61,6 +61,13 @@ def _now() -> str:
 
 def check_folder(out: Path) -> None:
     """Raise :class:`SpecError` unless ``out`` is (or can be made) a writable folder."""
+    try:
+        _check_folder(out)
+    except OSError as err:  # a name too long, a broken mount, ...
+        raise SpecError(f"{out}: --out: unusable path ({err.strerror or err})") from None
+
+
+def _check_folder(out: Path) -> None:
     for parent in [out, *out.parents]:
         if parent.exists() and not parent.is_dir():
             what = "is a file" if parent == out else f"lies under the file {parent}"
@@ -103,8 +110,15 @@ class Manifest:
                 raise SpecError(f"{out}: --out: the folder holds files afc-mj did not write "
                                 f"({', '.join(sorted(foreign)[:3])}{', ...' if len(foreign) > 3 else ''});"
                                 " use --overwrite or another folder")
+        self.command = command
+
+    def begin(self) -> None:
+        """Mark the folder as running this command (after every check passed) and remove
+        temporary files a killed earlier run left (``.<name>.<random>.tmp``, afc-mj's own)."""
+        for tmp in self.out.rglob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
         self.data.update({
-            "status": "running", "reason": None, "command": command, "started": _now(),
+            "status": "running", "reason": None, "command": self.command, "started": _now(),
             "ended": None, "afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
             "numpy_version": np.__version__, "python": sys.version.split()[0],
             "platform": platform.platform(),
@@ -140,6 +154,8 @@ class Manifest:
         self.save()
 
     def finish(self, status: str, reason: str | None = None) -> None:
+        if self.data.get("status") != "running":  # refused before begin(): leave it as it was
+            return
         self.data.update(status=status, reason=reason, ended=_now())
         self.save()
 
@@ -159,10 +175,15 @@ MAX_RECORDING_BYTES = 2 * 1024**3
 
 
 def check_size(run, duration: float | None) -> None:
-    """Refuse a run whose recording would exceed :data:`MAX_RECORDING_BYTES`."""
+    """Refuse a run shorter than one control period, or whose recording would exceed
+    :data:`MAX_RECORDING_BYTES`."""
     p, t = run.plant, run.task
     seconds = t.duration if duration is None else duration
     steps = seconds / p.control_dt
+    if round(steps) < 1:
+        where = "--duration" if duration is not None else f"{t.source}: task.duration"
+        raise SpecError(f"{where}: {seconds:g} s is shorter than one control period "
+                        f"({p.control_dt:g} s of plant {p.name!r})")
     n, k, r = len(p.joints), len(p.free), len(p.actuators)
     m = 2 * len(p.rolling.contacts) if p.rolling else len(p.holonomic.equalities) * 6
     # t, q, qd, q_ref, qd_ref, tau, d, lambda, lambda_d, readings, diagnostics, qpos, qvel

@@ -75,6 +75,19 @@ def simulate(run: RunSpec, *, duration: float | None = None,
     return health.apply(rec)
 
 
+def preflight(runs: Sequence[RunSpec], duration: float | None, engine: str) -> None:
+    """Every check that needs no simulation, for every run, before anything is written:
+    sizes, the specs against each other and against the model, the controller's build."""
+    for r in runs:
+        check_size(r, duration)
+        check_against_plant(r.task, r.plant)
+        plant = build_plant(r.plant)
+        plant.reset(Task(r.task))
+        controller = build_controller(plant, r.task, r.controller, engine=engine)
+        if realism.needed(r.task):
+            realism.Realism(controller, plant, r.task)
+
+
 def _one(args) -> tuple[str, Recording, float]:
     """Worker: one run; a fault returns the recording up to it (status ``failed``)."""
     run, duration, engine = args
@@ -86,12 +99,16 @@ def _one(args) -> tuple[str, Recording, float]:
     return run.case, rec, time.perf_counter() - t0
 
 
+def _exit_quietly(signum, frame):
+    raise SystemExit(128 + signum)  # unwinds: a file being written is removed, not left half
+
+
 def _worker_init() -> None:
     # Ctrl-C reaches the whole process group: only the parent handles it (it stops the
     # workers), so the terminal shows one line, not a traceback per worker. SIGTERM ends a
-    # worker at once (the parent's handler, inherited through fork, is undone).
+    # worker through SystemExit, so the atomic writes of a figure worker clean up.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, _exit_quietly)
 
 
 def stderr_report(msg: str) -> None:
@@ -166,9 +183,10 @@ def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = N
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
+    """End the simulation workers now (they write no files: the parent saves)."""
     pool.shutdown(wait=False, cancel_futures=True)
     for child in multiprocessing.active_children():
-        child.terminate()
+        child.kill()
 
 
 def _fault_text(rec: Recording) -> str:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from ..control.fuzzy import Membership
-from .errors import spec_error
+from .errors import check_name, spec_error
 
 LAWS = ("fuzzy", "pd", "regressor")
 
@@ -96,20 +96,21 @@ def _check(c: ControllerSpec) -> None:
     src = c.source
     if c.law not in LAWS:
         raise spec_error(src, "controller.law", f"unknown law {c.law!r}; known: {', '.join(LAWS)}")
-    if c.name and ("/" in c.name or "\\" in c.name or c.name in (".", "..")):
-        raise spec_error(src, "controller.name", f"must be a plain name, got {c.name!r}")
+    if c.name:
+        check_name(src, "controller.name", c.name)
     g, a = c.gains, c.adaptation
-    for fld, v, ok, want in (("gains.p", g.p, g.p > 0, "> 0"), ("gains.k0", g.k0, g.k0 >= 0, ">= 0"),
-                             ("gains.k_lambda", g.k_lambda, g.k_lambda >= 0, ">= 0"),
-                             ("adaptation.gamma", a.gamma, a.gamma > 0, "> 0"),
-                             ("adaptation.delta", a.delta, a.delta > 0, "> 0")):
-        if not (math.isfinite(v) and ok):
-            raise spec_error(src, f"controller.{fld}", f"must be finite and {want}, got {v}")
+    positive, nonneg = (lambda v: v > 0, "> 0"), (lambda v: v >= 0, ">= 0")
+    for fld, v, (ok, want) in (("gains.p", g.p, positive), ("gains.k0", g.k0, nonneg),
+                               ("gains.k_lambda", g.k_lambda, nonneg),
+                               ("adaptation.gamma", a.gamma, positive),
+                               ("adaptation.delta", a.delta, positive)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and ok(v)):
+            raise spec_error(src, f"controller.{fld}", f"must be finite and {want}, got {v!r}")
     if a.projection not in ("smooth", "hard"):
         raise spec_error(src, "controller.adaptation.projection", f"must be 'smooth' or 'hard', "
                          f"got {a.projection!r}")
     for name, b in a.bounds:
-        if not (math.isfinite(b) and b > 0):
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not (math.isfinite(b) and b > 0):
             raise spec_error(src, f"controller.adaptation.bounds.{name}", f"M_theta must be > 0, "
                              f"got {b}")
     if c.force_mode not in ("implicit", "literal"):

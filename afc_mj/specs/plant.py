@@ -12,7 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from .errors import spec_error
+from .errors import check_name, spec_error
+
+
+def _not_number(v) -> bool:
+    return isinstance(v, bool) or not isinstance(v, (int, float))
 
 
 @dataclass(frozen=True)
@@ -90,8 +94,7 @@ class PlantSpec:
 
 def _check(p: PlantSpec) -> None:
     src = p.source
-    if not p.name or "/" in p.name or "\\" in p.name or p.name in (".", ".."):
-        raise spec_error(src, "plant.name", f"must be a plain name (no path), got {p.name!r}")
+    check_name(src, "plant.name", p.name)
     if p.kind not in ("holonomic", "nonholonomic"):
         raise spec_error(src, "plant.kind", f"must be 'holonomic' or 'nonholonomic', got {p.kind!r}")
     if not p.joints or len(set(p.joints)) != len(p.joints):
@@ -104,7 +107,7 @@ def _check(p: PlantSpec) -> None:
                              f"{list(p.joints)}")
     if not p.actuators or len(set(p.actuators)) != len(p.actuators):
         raise spec_error(src, "plant.actuators", "name at least one actuator, each once")
-    if not (p.control_dt > 0 and p.control_dt < float("inf")):
+    if _not_number(p.control_dt) or not (p.control_dt > 0 and p.control_dt < float("inf")):
         raise spec_error(src, "plant.control_dt", f"must be a positive number of seconds, got "
                          f"{p.control_dt}")
     for key, f in p.scale:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .errors import spec_error
+from .errors import check_name, spec_error
 
 
 @dataclass(frozen=True)
@@ -118,8 +118,7 @@ def _finite(values, src: str, where: str) -> None:
 
 def _check(t: TaskSpec) -> None:
     src = t.source
-    if not t.name or "/" in t.name or "\\" in t.name or t.name in (".", ".."):
-        raise spec_error(src, "task.name", f"must be a plain name (no path), got {t.name!r}")
+    check_name(src, "task.name", t.name, reserved=False)
     r = t.reference
     k = len(r.amplitude)
     if k == 0:
@@ -136,7 +135,7 @@ def _check(t: TaskSpec) -> None:
                          f"({len(d.high)}), got {len(d.low)}")
     _finite(d.high, src, "task.disturbance.high")
     _finite(d.low, src, "task.disturbance.low")
-    if not (math.isfinite(d.period) and d.period > 0):
+    if isinstance(d.period, bool) or not (math.isfinite(d.period) and d.period > 0):
         raise spec_error(src, "task.disturbance.period", f"must be > 0 s, got {d.period}")
     if t.lambda_d is not None:
         _finite(t.lambda_d, src, "task.lambda_d")
@@ -148,10 +147,12 @@ def _check(t: TaskSpec) -> None:
                 raise spec_error(src, f"task.initial.{fld}", f"needs one value per free "
                                  f"coordinate ({k}), got {len(vals)}")
             _finite(vals, src, f"task.initial.{fld}")
-    if not (math.isfinite(t.duration) and t.duration > 0):
+    if isinstance(t.duration, bool) or not isinstance(t.duration, (int, float)) or not (
+            math.isfinite(t.duration) and t.duration > 0):
         raise spec_error(src, "task.duration", f"must be a positive number of seconds, got "
                          f"{t.duration}")
-    if t.window is not None and not (math.isfinite(t.window) and t.window > 0):
+    if t.window is not None and (isinstance(t.window, bool) or not (math.isfinite(t.window)
+                                                                    and t.window > 0)):
         raise spec_error(src, "task.window", f"must be a positive number of seconds, got {t.window}")
     n = t.noise
     for fld in ("q", "qd", "lam"):
