@@ -121,3 +121,18 @@ def test_bad_torque_names_the_controller():
                                         r"broken returned torque of shape \(3,\), expected \(2,\)"):
         simulate(RunSpec(plant, task, controllers[0], "wheel", "broken"), duration=0.1,
                  factory=lambda p, t, c: Broken())
+
+
+def test_docs_plants_controllers_run_as_written(capsys):
+    """docs/plants.md's two controllers (measured-geometry holonomic, rolling) run as written
+    (1 s instead of 5 s) and track: final errors under 0.05 rad, runs complete."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "plants.md").read_text()
+    code = re.search(r"```python\n(import numpy as np\nfrom afc_mj.control.force.*?)```", text, re.S).group(1)
+    assert code.count("duration=5.0") == 2
+    scope: dict = {}
+    exec(compile(code.replace("duration=5.0", "duration=1.0"), "docs/plants.md", "exec"), scope)
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in out] == ["complete", "complete"]
+    rec = scope["rec"]  # the last one: the diff-drive robot with RollingCT
+    assert rec.metadata["plant"]["name"] == "diff_drive" and "traction" in rec.arrays
+    assert np.abs(rec["q_free"][-1] - rec["q_ref"][-1]).max() < 0.05
