@@ -69,7 +69,8 @@ def closed_us(run: RunSpec, duration: float, engine: str) -> float:
 
 
 _JIT = ("import time; t0 = time.perf_counter(); from afc_mj.control.compiled import compile_all; "
-        "compile_all(); print(time.perf_counter() - t0)")
+        "from afc_mj.run.fast import compile_fast; compile_all(); compile_fast(); "
+        "print(time.perf_counter() - t0)")
 
 
 def jit_seconds(cache_dir: str) -> float:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -55,6 +56,17 @@ MUTATIONS = [
       "self._adapt(Y, -xbar2)\n        return self.RtB_inv @ u", "sign of the update (47)"),
     M("afc_mj/control/laws.py", "return self.RtB_inv @ u", "return u", "(R^T B)^-1 dropped",
       "R^T B = I on every bundled rolling plant"),
+    # --- the compiled kernels (the default engine)
+    M("afc_mj/control/kernels.py", "xbar2[k] = b - qd_ref[k] + p * x1", "xbar2[k] = b - qd_ref[k] - p * x1",
+      "kernel: sign of p xbar1 in xbar2"),
+    M("afc_mj/control/kernels.py", "zeta2[k] = qd_ref[k] - p * x1", "zeta2[k] = qd_ref[k] + p * x1",
+      "kernel: sign in zeta2"),
+    M("afc_mj/control/kernels.py", "zeta1[k] = qdd_ref[k] - p * (b - qd_ref[k])",
+      "zeta1[k] = qdd_ref[k] + p * (b - qd_ref[k])", "kernel: sign in zeta1"),
+    M("afc_mj/control/kernels.py", "tau[j] = -k0 * ex - jl", "tau[j] = -k0 * ex + jl",
+      "kernel: sign of J^T lambda_c"),
+    M("afc_mj/control/kernels.py", "raw[j] = -gamma * grad[j]", "raw[j] = gamma * grad[j]",
+      "kernel: sign of the update law"),
     # --- projection (22), (35), (47)
     M("afc_mj/control/projection.py", "if norm_sq <= self.bound or outward <= 0.0:",
       "if norm_sq <= self.bound or outward >= 0.0:", "smoothed projection acts on inward updates"),
@@ -62,8 +74,8 @@ MUTATIONS = [
       "coef = (norm_sq - self.bound) * outward / (self.delta * norm_sq)", "sign of the (35) correction"),
     M("afc_mj/control/projection.py", "return raw - (outward / norm_sq) * theta, True",
       "return raw + (outward / norm_sq) * theta, True", "sign of the (22) correction"),
-    M("afc_mj/control/projection.py", "if norm_sq < self.bound or outward <= 0.0:",
-      "if norm_sq < 2 * self.bound or outward <= 0.0:", "hard projection bound doubled"),
+    M("afc_mj/control/projection.py", "if norm_sq < self.bound * ON_SPHERE or outward <= 0.0:",
+      "if norm_sq < 2 * self.bound * ON_SPHERE or outward <= 0.0:", "hard projection bound doubled"),
     M("afc_mj/control/projection.py", "new *= np.sqrt(projection.radius_sq / norm_sq)",
       "new *= np.sqrt(2 * projection.radius_sq / norm_sq)", "rescale past the ball"),
     M("afc_mj/control/projection.py", "return self.bound + self.delta", "return self.bound",
@@ -112,7 +124,11 @@ MUTATIONS = [
     M("afc_mj/physics/holonomic.py", "return float(np.sqrt(base**2 + dphi))",
       "return float(np.sqrt(base**2 - dphi))", "sign of the surface perturbation (37)"),
     M("afc_mj/physics/rolling.py", "                f = -f\n", "                f = f\n",
-      "force on the ground instead of the wheel"),
+      "force on the ground when the wheel is geom1",
+      "the branch never runs on the bundled plants: MuJoCo lists the ground first in every "
+      "rolling contact (the next mutation flips the force on the path that runs)"),
+    M("afc_mj/physics/rolling.py", "lam[2 * k:2 * k + 2] = f[:2]", "lam[2 * k:2 * k + 2] = -f[:2]",
+      "friction force on the ground instead of the wheel"),
     M("afc_mj/physics/rolling.py", "normal[k] = self._wrench[0]", "normal[k] = self._wrench[1]",
       "normal force read from a tangential component"),
     # --- task signals, the paper's table, metrics
@@ -136,6 +152,15 @@ MUTATIONS = [
 ]
 
 
+# The tests that exercise the mutated modules (the CLI corpus, rendering, studies and the
+# suite exercise them only through these, and take most of the suite's time).
+TESTS = ["tests/test_fuzzy_projection.py", "tests/test_compiled.py", "tests/test_paper_table.py",
+         "tests/test_example1_claims.py", "tests/test_example2_claims.py", "tests/test_force_law.py",
+         "tests/test_arm_physics.py", "tests/test_wheel_physics.py", "tests/test_geometry.py",
+         "tests/test_specs.py", "tests/test_custom_controller.py", "tests/test_realism.py",
+         "tests/test_cli.py"]
+
+
 def run_one(mut: Mutation, timeout: float) -> tuple[str, float, str]:
     path = ROOT / mut.file
     original = path.read_bytes()
@@ -148,7 +173,7 @@ def run_one(mut: Mutation, timeout: float) -> tuple[str, float, str]:
         path.write_text(text.replace(mut.old, mut.new))
         try:
             r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                                "--no-header"], cwd=ROOT, capture_output=True, text=True,
+                                "--no-header", *TESTS], cwd=ROOT, capture_output=True, text=True,
                                timeout=timeout)
         except subprocess.TimeoutExpired:
             return "killed", time.perf_counter() - t0, "timeout"
@@ -159,7 +184,12 @@ def run_one(mut: Mutation, timeout: float) -> tuple[str, float, str]:
         path.write_bytes(original)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt  # unwinds through run_one's finally: the file is restored
+
+
 def main() -> int:
+    signal.signal(signal.SIGTERM, _interrupt)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--only", default="", help="run mutations whose file or description contains this")
     ap.add_argument("--json", type=Path, help="write the results as JSON")

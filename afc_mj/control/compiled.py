@@ -177,6 +177,16 @@ class _CompiledTracking:
         """Compile (or load from cache) every kernel now; seconds taken (:func:`compile_all`)."""
         return compile_all()
 
+    def kernel_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays :meth:`control` passes to its kernel step function, by the kernel's
+        parameter names: the live state (``theta``, ``active``, ``work``, and for the
+        holonomic law ``force_last``, ``lam_c``), written in place by every step, and the
+        constants. A fused loop (:mod:`afc_mj.run.fast`) calls the same kernel on them, so
+        the controller's state after such a run is what :meth:`control` would have left."""
+        return {"free": self.free, "law": self._law, "spec": self._spec, "inputs": self._inputs,
+                "coef": self._coef, "groups_i": self._groups_i, "groups_f": self._groups_f,
+                "theta": self._theta, "active": self._active, "work": self._work}
+
 
 class CompiledHolonomicController(_CompiledTracking):
     """:class:`~afc_mj.control.laws.HolonomicController` (eq. (23)) on the numba kernels.
@@ -222,6 +232,14 @@ class CompiledHolonomicController(_CompiledTracking):
         """Those of the adaptive part, plus the force command ``lambda_c`` of (23)."""
         return {**super().diagnostics(), "lambda_c": self._lam_c.copy()}
 
+    def kernel_arrays(self) -> dict[str, np.ndarray]:
+        """Those of :meth:`_CompiledTracking.kernel_arrays` plus ``E``, ``force_last``,
+        ``lam_c``, ``literal`` (0-d bool array) and ``L``: the ``(n, kappa)`` zeros passed
+        for ``L`` when the law has no approximator (``None`` when it needs ``obs.L``)."""
+        return {**super().kernel_arrays(), "E": self.E, "force_last": self._force_last,
+                "lam_c": self._lam_c, "literal": np.array(self._literal),
+                "L": None if self._uses_L else self._no_L}
+
     def control(self, obs) -> np.ndarray:
         """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period."""
         if obs.J is None or obs.lambda_d is None:
@@ -253,6 +271,10 @@ class CompiledNonholonomicController(_CompiledTracking):
         self._law = np.array([ctrl.gains.p, ctrl.gains.k0, self.dt, 0.0, 0.0], dtype=float)
         self._work = np.zeros(K.step_work_size(self._spec, kappa, kappa))
         self._kappa = kappa
+
+    def kernel_arrays(self) -> dict[str, np.ndarray]:
+        """Those of :meth:`_CompiledTracking.kernel_arrays` plus ``RtB_inv``."""
+        return {**super().kernel_arrays(), "RtB_inv": self.RtB_inv}
 
     def control(self, obs) -> np.ndarray:
         """Torque ``tau`` of (48), shape ``(kappa,)``; then advances ``theta`` by one period."""

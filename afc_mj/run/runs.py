@@ -25,7 +25,7 @@ from ..specs.controller import ControllerSpec
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec, check_against_plant
 from ..tasks import Task
-from . import health, loop
+from . import fast, health, loop
 from .output import Manifest, check_size, run_hash
 from .recording import Recording, sources, spec_json
 
@@ -67,8 +67,16 @@ def simulate(run: RunSpec, *, duration: float | None = None,
             "controller": spec_json(run.controller), "engine": engine,
             "sources": sources(run.plant, run.task, run.controller)}
     try:
-        rec = loop.run(plant, controller, Task(run.task), duration=duration, metadata=meta,
-                       name=run.case)
+        task = Task(run.task)
+        # The fused compiled loop when it handles the combination, else the reference loop
+        # (same arrays and metadata; tests/test_fast_loop.py compares them).
+        rec = None
+        if engine == "compiled":
+            rec = fast.fast_run(plant, controller, task, duration=duration, metadata=meta,
+                                name=run.case)
+        if rec is None:
+            rec = loop.run(plant, controller, task, duration=duration, metadata=meta,
+                           name=run.case)
     except loop.RunFailed as err:
         health.apply(err.recording)
         raise
