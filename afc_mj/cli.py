@@ -25,6 +25,7 @@ from .run import commands
 from .run.runs import WorkerDied
 from .specs.controller import LAWS
 from .specs.errors import SpecError
+from .study import add_study_parser, study_command
 
 
 def _positive_seconds(text: str) -> float:
@@ -61,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list the experiments, bundled plants and controllers")
     render.add_render_parser(sub)
+    add_study_parser(sub)
     run = sub.add_parser("run", help="run an experiment headless into a folder")
     run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
     run.add_argument("--plant", help="a plant: a bundled plant's name or a .toml path")
@@ -127,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "render":
         return render.render_command(args)
+    if args.command == "study":
+        return study_command(args, argv)
     if (args.name is None) == (args.plant is None):
         parser.error("give either an experiment NAME or --plant PLANT")
     if args.plant is None and (args.task is not None or args.controller is not None):

@@ -1,0 +1,217 @@
+"""Run a study into a folder: expand, check, skip what is done, run the rest in chunks,
+write each chunk as it finishes, then the table, the summary and the figures."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..physics.build import build_plant
+from ..run import loop
+from ..run.runs import simulate
+from ..specs.errors import SpecError
+from ..specs.task import check_against_plant
+from .results import Store
+from .runner import Chunk, Dask, Executor, InProcess, LocalProcesses, auto_chunk, batched_available, chunks
+from .spec import Study, StudyRun, expand, load_study, select
+
+
+@dataclass
+class StudyResult:
+    """What :func:`run_study` did: the table's rows and the counts."""
+
+    out: Path
+    rows: list[dict[str, str]]
+    total: int
+    ran: int  # runs simulated by this call
+    reused: int  # runs found done in the folder
+    failed: int  # rows whose status is failed or error
+    seconds: float
+
+
+def preflight(study: Study, runs: Sequence[StudyRun]) -> None:
+    """Check every group before anything runs: the specs fit, the plant builds, the
+    controller builds, and the arrays to record exist (a 2-step run per controller)."""
+    from ..control.build import build_controller
+
+    seen_groups, seen_ctrl = set(), set()
+    for r in runs:
+        if r.group in seen_groups:
+            continue
+        seen_groups.add(r.group)
+        spec = r.spec
+        try:
+            check_against_plant(spec.task, spec.plant)
+            plant = build_plant(spec.plant)
+            build_controller(plant, spec.task, spec.controller, engine="reference")
+            if r.controller not in seen_ctrl:
+                seen_ctrl.add(r.controller)
+                try:
+                    rec = simulate(spec, duration=2 * spec.plant.control_dt, engine="reference")
+                except loop.RunFailed as err:
+                    rec = err.recording
+                missing = [n for n in study.record if n not in rec and n not in ("q_free", "qd_free")]
+                if missing:
+                    raise study.err("study.record", f"no array {missing[0]!r} in the recordings of "
+                                    f"{r.controller} on plant {spec.plant.name!r} (arrays: "
+                                    f"{', '.join(sorted(rec.arrays))})")
+        except SpecError as err:
+            if str(err).startswith(f"{study.path}:"):
+                raise
+            raise SpecError(f"{study.path}: run {r.index} ({r.group}): {err}") from None
+
+
+class Progress:
+    """A progress bar with ETA on stderr: tqdm on a terminal, else one line per chunk."""
+
+    def __init__(self, name: str, total: int, initial: int, enabled: bool = True):
+        self.name, self.total, self.n, self.start_n = name, total, initial, initial
+        self.failed = 0
+        self.t0 = time.perf_counter()
+        self.enabled = enabled
+        self.bar = None
+        self.last_line = 0.0
+        if enabled and sys.stderr.isatty():
+            try:
+                import tqdm
+
+                tqdm.tqdm.monitor_interval = 0  # no monitor thread (workers are forked)
+                self.bar = tqdm.tqdm(total=total, initial=initial, unit="run", desc=name,
+                                     file=sys.stderr, smoothing=0.1)
+            except ImportError:
+                self.bar = None
+
+    def update(self, n: int, failed: int) -> None:
+        self.n += n
+        self.failed += failed
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(n)
+            if self.failed:
+                self.bar.set_postfix(failed=self.failed, refresh=False)
+            return
+        now = time.perf_counter()
+        if now - self.last_line < 2.0 and self.n < self.total:
+            return
+        self.last_line = now
+        elapsed = now - self.t0
+        ran = self.n - self.start_n
+        eta = elapsed / ran * (self.total - self.n) if ran else float("nan")
+        fail = f", {self.failed} failed" if self.failed else ""
+        print(f"[{self.name}] {self.n}/{self.total} runs{fail}, {_duration(elapsed)} elapsed, "
+              f"ETA {_duration(eta)}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _duration(s: float) -> str:
+    if s != s:
+        return "?"
+    if s < 60:
+        return f"{s:.0f} s"
+    if s < 3600:
+        return f"{int(s // 60)} min {int(s % 60):02d} s"
+    return f"{int(s // 3600)} h {int(s % 3600 // 60):02d} min"
+
+
+def _failed(status: str) -> bool:
+    return status.startswith("failed") or status.startswith("error")
+
+
+def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None = None,
+              scheduler: str | None = None, client=None, chunk: int | None = None,
+              limit: int | None = None, duration: float | None = None, quick: bool = False,
+              plots: bool = True, overwrite: bool = False, progress: bool = True,
+              batched: bool = True, command: Sequence[str] = ()) -> StudyResult:
+    """Run ``study`` into ``out`` (see :mod:`afc_mj.study`).
+
+    ``workers``: local processes (default: one per CPU; 1 runs in this process).
+    ``scheduler``: a Dask address (``tcp://...``) or ``local`` (a new ``LocalCluster``);
+    ``client``: an existing ``distributed.Client`` instead. ``chunk``: runs per chunk
+    (default: the study's, else about four chunks per worker). ``limit``/``duration``: a
+    scaled-down study (the first ``limit`` runs spread over the groups, ``duration`` s each);
+    ``quick`` takes both from the study's ``[quick]`` table. Results do not depend on
+    workers, chunks or scheduler. Runs already in the folder are not run again.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(study, Study):
+        study = load_study(study)
+    if quick:
+        limit = study.quick_limit if limit is None else limit
+        duration = study.quick_duration if duration is None else duration
+    runs = select(expand(study, duration=duration), limit)
+    duration = study.duration if duration is None else duration
+    workers = workers or os.cpu_count() or 1
+    store = Store(Path(out), study, overwrite=overwrite, command=command)
+    status, reason = "failed", "interrupted before the end"
+    executor: Executor | None = None
+    prog = None
+    try:
+        done = store.done()
+        todo = [r for r in runs if r.run_id not in done]
+        reused = len(runs) - len(todo)
+        preflight(study, todo)
+        steps = max((round((duration or r.spec.task.duration) / r.spec.plant.control_dt) for r in todo),
+                    default=1)
+        size = chunk or study.chunk or auto_chunk(len(todo), workers, batched and batched_available(),
+                                                  steps)
+        work = [Chunk(tuple((r.run_id, r.spec) for r in c), duration, study.engine, study.record,
+                      study.record_every, batched) for c in chunks(todo, size)]
+        if client is not None:
+            executor = Dask(client)
+        elif scheduler and scheduler != "processes":
+            executor = Dask.connect(scheduler, workers)
+        elif workers == 1 or len(work) <= 1:
+            executor = InProcess()
+        else:
+            executor = LocalProcesses(min(workers, len(work)))
+        prog = Progress(study.name, len(runs), reused, progress)
+        prog.failed = sum(_failed(store.rows[r.run_id]["status"]) for r in runs if r.run_id in done)
+        last_table = [time.perf_counter()]
+
+        def finished(results: list[dict]) -> None:
+            rows = store.add(results)
+            prog.update(len(rows), sum(_failed(r["status"]) for r in rows))
+            if time.perf_counter() - last_table[0] > 5.0:
+                store.write_table(runs)
+                last_table[0] = time.perf_counter()
+
+        executor.map(work, finished)
+        status, reason = "complete", None
+    except BaseException as err:
+        if isinstance(err, SpecError):
+            reason = str(err)
+        elif isinstance(err, (KeyboardInterrupt, SystemExit)) or type(err).__name__ == "Interrupted":
+            status, reason = "interrupted", str(err) or type(err).__name__
+        else:
+            reason = f"{type(err).__name__}: {err}"
+        raise
+    finally:
+        if prog is not None:
+            prog.close()
+        if executor is not None:
+            executor.close() if status == "complete" else _quiet_close(executor)
+        table = store.table(runs)
+        failed = sum(_failed(r["status"]) for r in table)
+        store.write_table(runs)
+        if status == "complete" and failed:
+            status, reason = "failed", f"{failed} run(s) failed"
+        store.finish(status, reason, total=len(runs), failed=failed)
+    from .summary import write_summary
+
+    write_summary(study, table, store.out, figures=plots)
+    return StudyResult(store.out, table, len(runs), len(todo), reused, failed, time.perf_counter() - t0)
+
+
+def _quiet_close(executor: Executor) -> None:
+    try:
+        executor.close()
+    except BaseException:  # noqa: BLE001 (already stopping)
+        pass

@@ -1,0 +1,1 @@
+"""The bundled study files (afc-mj study NAME): shipped as package data."""
