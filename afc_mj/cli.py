@@ -4,6 +4,9 @@
     afc-mj run NAME [--out DIR] [--duration S] [--no-plots] [--jobs N]
     afc-mj run --plant PLANT [--task T.toml] [--controller NAME|all|C.toml] [--out DIR]
                [--duration S] [--no-plots] [--jobs N]
+    afc-mj render RECORDING.npz [--out run.mp4] [--fps 30] [--camera NAME]
+    afc-mj study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS]
+    afc-mj evaluate CONTROLLER --suite v1 --out DIR [--jobs N] [--quick]
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from .run.runs import WorkerDied
 from .specs.controller import LAWS
 from .specs.errors import SpecError
 from .study import add_study_parser, study_command
+from .suite.evaluate import add_evaluate_parser, evaluate_command
 
 
 def _positive_seconds(text: str) -> float:
@@ -63,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the experiments, bundled plants and controllers")
     render.add_render_parser(sub)
     add_study_parser(sub)
+    add_evaluate_parser(sub)
     run = sub.add_parser("run", help="run an experiment headless into a folder")
     run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
     run.add_argument("--plant", help="a plant: a bundled plant's name or a .toml path")
@@ -131,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         return render.render_command(args)
     if args.command == "study":
         return study_command(args, argv)
+    if args.command == "evaluate":
+        return evaluate_command(args)
     if (args.name is None) == (args.plant is None):
         parser.error("give either an experiment NAME or --plant PLANT")
     if args.plant is None and (args.task is not None or args.controller is not None):

@@ -26,8 +26,9 @@ TOL = 1e-9
 
 
 def test_every_bundled_plant_has_a_geometry_test():
-    # The module's claim "on every bundled plant": a new bundled plant needs its oracle here.
-    assert set(bundled_plants()) == {"arm_circle", "wheel", "three_link_arm", "diff_drive"}
+    # The module's claim "on every bundled plant": a new bundled plant needs its oracle here
+    # (arm_ring, the unilateral ring of the suite, has its own: tests/test_arm_ring.py).
+    assert set(bundled_plants()) == {"arm_circle", "wheel", "three_link_arm", "diff_drive", "arm_ring"}
 
 
 def test_holonomic_L_is_the_implicit_function_derivative():

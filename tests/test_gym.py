@@ -7,6 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from afc_mj.physics.build import build_plant
+from afc_mj.run import loop
+from afc_mj.tasks import Task
+
 gymnasium = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
@@ -36,11 +40,17 @@ def test_check_env_passes_on_every_bundled_plant(env_id):
 
 def test_case2_through_the_environment_equals_the_run_loop():
     """The paper's Case 2 law, fed env.unwrapped.last_observation, gives the recording of
-    `afc-mj run` bit for bit: q and tau over 500 steps. The disturbance period is cut to
-    0.1 s so that its switches (and their timing) happen within the 500 steps."""
+    the run loop bit for bit (q and tau over 500 steps), and that of `afc-mj run` (the fused
+    loop, whose lambda from qfrc_constraint differs from efc_force by an ulp or two) to
+    1e-9 relative. The disturbance period is cut to 0.1 s so that its switches (and their
+    timing) happen within the 500 steps."""
     case = paper.case("case2")
     task = replace(case.task, disturbance=replace(case.task.disturbance, period=0.1))
-    rec = simulate_case("case2", duration=STEPS * 1e-3, task=task)
+    fused = simulate_case("case2", duration=STEPS * 1e-3, task=task)
+    plant = build_plant(bundled_plant(case.plant))
+    rec = loop.run(plant, build_controller(plant, task, case.controller), Task(task),
+                   duration=STEPS * 1e-3)
+    np.testing.assert_allclose(fused["tau"], rec["tau"], rtol=1e-9, atol=1e-9)
     env = ConstrainedEnv(bundled_plant(case.plant), task)
     controller = build_controller(env.plant, task, case.controller)
     vec, _ = env.reset(seed=0)

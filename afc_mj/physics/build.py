@@ -8,6 +8,7 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from .holonomic import HolonomicPlant
 from .rolling import NonholonomicPlant
+from .unilateral import UnilateralPlant, is_unilateral
 
 
 def build_plant(spec: PlantSpec, *, model: mujoco.MjModel | None = None, check: bool = True):
@@ -21,7 +22,10 @@ def build_plant(spec: PlantSpec, *, model: mujoco.MjModel | None = None, check: 
     if spec.regressor is not None and spec.regressor not in REGRESSORS:
         raise SpecError(f"{spec.source}: plant.regressor: unknown regressor {spec.regressor!r}; "
                         f"known: {', '.join(REGRESSORS)}")
-    cls = HolonomicPlant if spec.kind == "holonomic" else NonholonomicPlant
+    if is_unilateral(spec):  # a ring the end effector presses on through contact
+        cls = UnilateralPlant
+    else:
+        cls = HolonomicPlant if spec.kind == "holonomic" else NonholonomicPlant
     plant = cls(spec, model)
     if check:
         plant.check_keyframe()

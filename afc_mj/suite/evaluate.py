@@ -1,0 +1,544 @@
+"""``afc-mj evaluate CONTROLLER --suite v1 --out DIR``: every cell of a suite for a controller and
+the built-in baselines, into a scorecard.
+
+CONTROLLER is a built-in law (``fuzzy``, ``pd``, ``regressor``) or a factory
+``factory(plant, task_spec, controller_spec) -> Controller`` (the protocol of
+:func:`afc_mj.run.runs.simulate`'s ``factory=``) named ``path.py:Name`` (a Python file, imported
+by path) or ``module:Name`` (an importable module). The factory receives the built plant, the
+cell's task spec and the plant's controller spec in the suite (its ``fuzzy`` settings: gains
+``p``, ``k0``, ``k_lambda``), and may raise ``NotImplementedError`` for a plant it does not
+handle (the cell then reads ``n/a``). Any other exception, a fault or a bad torque is a failed
+run with its cause.
+
+Runs go to worker processes (:mod:`concurrent.futures`; a factory from a path is imported
+again by path in each worker), ordered longest first; the results do not depend on ``--jobs``
+or on the order in which runs finish, so two evaluations give byte-identical scorecards apart
+from the ``Created`` and ``Machine`` lines. Each run is :func:`simulate_run`: the plant of the
+spec (a unilateral plant when its MJCF says so, :mod:`afc_mj.physics.unilateral`), the built-in
+law on the compiled engine or the factory's controller, the task's realism wrapper (noise,
+saturation), the loop, the health flags; recordings are not kept, only their metrics
+(:func:`afc_mj.suite.scorecard.run_result`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import importlib.util
+import json
+import os
+import platform
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .. import __version__, realism
+from ..control.build import available_laws, build_controller
+from ..physics.unilateral import build_any
+from ..run import health, loop
+from ..run.recording import spec_json
+from ..specs.controller import ControllerSpec
+from ..specs.errors import SpecError
+from ..specs.plant import PlantSpec
+from ..specs.task import NoiseSpec, SurfaceSpec, TaskSpec, check_against_plant
+from ..tasks import Task
+from . import scorecard
+from .spec import LAWS, Cell, Suite, load_suite, select, suites_folder
+
+try:  # afc_mj/run/fast.py: the built-in compiled laws in one fused kernel (same recordings)
+    from ..run.fast import fast_run as _fast_run
+except ImportError:  # pragma: no cover
+    _fast_run = None
+
+Reporter = Callable[[str], None]
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+# Relative cost of a second of simulation per plant (measured with the built-in laws), to
+# start the longest runs first.
+_COST = {"diff_drive": 1.4, "three_link_arm": 1.1, "wheel": 0.7}
+
+
+def _one_line(err: BaseException) -> str:
+    return f"{type(err).__name__}: {' '.join(str(err).split())}"
+
+
+# ----------------------------------------------------------------------------- the controller
+
+
+@dataclass(frozen=True)
+class ControllerRef:
+    """CONTROLLER as given (``text``), its label in the scorecard, and what workers load:
+    ``target`` is the law's name, ``<absolute path>.py:Name`` or ``module:Name``."""
+
+    text: str
+    label: str
+    target: str
+    builtin: bool
+
+
+_FACTORIES: dict[str, Callable] = {}
+
+
+def _is_path(mod: str) -> bool:
+    return mod.endswith(".py") or "/" in mod or "\\" in mod
+
+
+def load_factory(target: str) -> Callable:
+    """The factory named by ``path.py:Name`` or ``module:Name`` (cached per process)."""
+    if target in _FACTORIES:
+        return _FACTORIES[target]
+    mod, _, name = target.rpartition(":")
+    try:
+        if _is_path(mod):
+            modname = "afc_mj_user_" + hashlib.sha1(mod.encode()).hexdigest()[:12]
+            module = sys.modules.get(modname)
+            if module is None:
+                spec = importlib.util.spec_from_file_location(modname, mod)
+                if spec is None or spec.loader is None:
+                    raise SpecError(f"{mod}: CONTROLLER: not a Python file")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[modname] = module  # dataclasses and pickling look modules up by name
+                try:
+                    spec.loader.exec_module(module)
+                except BaseException:
+                    del sys.modules[modname]
+                    raise
+        else:
+            module = importlib.import_module(mod)
+    except SpecError:
+        raise
+    except Exception as err:  # noqa: BLE001 (a user's module may raise anything on import)
+        raise SpecError(f"{mod}: CONTROLLER: cannot import it: {_one_line(err)}") from None
+    obj = getattr(module, name, None)
+    if obj is None:
+        raise SpecError(f"{mod}: CONTROLLER: has no attribute {name!r}")
+    if not callable(obj):
+        raise SpecError(f"{mod}: CONTROLLER: {name!r} is not callable (expected a factory(plant, "
+                        "task_spec, controller_spec) -> Controller)")
+    _FACTORIES[target] = obj
+    return obj
+
+
+def parse_controller(text: str) -> ControllerRef:
+    """Check CONTROLLER and import a factory once here (one-line :class:`SpecError` if bad)."""
+    if text in LAWS:
+        return ControllerRef(text, text, text, True)
+    mod, sep, name = text.rpartition(":")
+    if not sep or not mod or not name.isidentifier():
+        raise SpecError(f"{text}: CONTROLLER: expected a built-in law ({', '.join(LAWS)}), path.py:Name "
+                        "or module:Name")
+    if _is_path(mod):
+        path = Path(mod).expanduser()
+        if not path.is_file():
+            raise SpecError(f"{mod}: CONTROLLER: file not found")
+        target = f"{path.resolve()}:{name}"
+    else:
+        target = text
+    load_factory(target)
+    # a factory called like a built-in law must not take that law's column
+    return ControllerRef(text, name if name not in LAWS else f"custom:{name}", target, False)
+
+
+# ----------------------------------------------------------------------------- runs of a cell
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: cell ``cell`` (index), Monte Carlo ``draw``, law ``label`` (``target`` None for
+    a built-in law), its specs."""
+
+    cell: int
+    draw: int
+    label: str
+    target: str | None
+    plant: PlantSpec
+    task: TaskSpec
+    controller: ControllerSpec
+    cost: float
+
+
+@cache
+def base_specs(plant_file: str) -> tuple[PlantSpec, TaskSpec, ControllerSpec]:
+    """A plant's spec, task and ``fuzzy`` controller spec (:func:`afc_mj.run.commands.plant_specs`)."""
+    from ..run.commands import plant_specs
+
+    plant, task, controllers = plant_specs(plant_file, controller="fuzzy")
+    return plant, task, controllers[0]
+
+
+def cell_task(cell: Cell, task: TaskSpec) -> TaskSpec:
+    """The plant's task changed by the cell's condition (:mod:`afc_mj.suite.spec`)."""
+    t = replace(task, duration=cell.duration, window=cell.window)
+    p, cond = cell.params, cell.condition
+    if cond == "perturbed_surface":
+        t = replace(t, surface=SurfaceSpec(p["amplitude"], p["omega"]))
+    elif cond == "disturbance":
+        d = t.disturbance
+        t = replace(t, disturbance=replace(d, high=tuple(p["scale"] * x for x in d.high),
+                                           low=tuple(p["scale"] * x for x in d.low)))
+    elif cond == "sensor_noise":
+        t = replace(t, noise=NoiseSpec(p["q"], p["qd"], p["lam"], p["seed"]))
+    elif cond == "saturation":
+        t = replace(t, torque_limit=tuple(p["torque_limit"]))
+    elif cond == "contact_force":
+        t = replace(t, lambda_d=tuple(p["lambda_d"]))
+    return t
+
+
+def cell_plants(cell: Cell, plant: PlantSpec) -> list[PlantSpec]:
+    """One plant spec per draw (``model_error``: the bodies' mass and inertia factors)."""
+    if cell.condition != "model_error":
+        return [plant]
+    bodies = cell.params["bodies"]
+    out = []
+    for row in cell.scale_factors():
+        extra = tuple((f"{b}.{fld}", f) for b, f in zip(bodies, row, strict=True)
+                      for fld in ("mass", "inertia"))
+        out.append(replace(plant, scale=plant.scale + extra))
+    return out
+
+
+def laws_of(suite: Suite, ref: ControllerRef) -> list[str]:
+    """Scorecard columns: the controller, then the baselines it is not."""
+    return [ref.label, *[b for b in suite.baselines if b != ref.label]]
+
+
+def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, str], str]]:
+    """Every run of the evaluation, and the laws a plant does not supply ((cell, law) -> why).
+
+    Checks every cell's specs against its plant (building each plant spec once) before any
+    simulation: errors name the suite file and the cell.
+    """
+    jobs, unavailable = [], {}
+    built: set[str] = set()
+    for k, cell in enumerate(suite.cells):
+        try:
+            plant, task, ctrl = base_specs(cell.plant_file)
+            t = cell_task(cell, task)
+            plants = cell_plants(cell, plant)
+            check_against_plant(t, plant)
+            key = json.dumps(spec_json(plants[0]), sort_keys=True, default=str)
+            if key not in built:
+                built.add(key)
+                build_any(plants[0])
+        except SpecError as err:
+            raise SpecError(f"{suite.path}: cell[{k}] ({cell.id}): {err}") from None
+        laws = available_laws(plant)
+        for label in laws_of(suite, ref):
+            builtin = label in LAWS and (ref.builtin or label != ref.label)
+            if builtin and label not in laws:
+                unavailable[(k, label)] = f"plant {plant.name!r} supplies no {label}"
+                continue
+            c = replace(ctrl, law=label, name="") if builtin else replace(ctrl, name="")
+            cost = cell.duration * _COST.get(plant.name, 0.5) * (1.0 if builtin else 1.5)
+            for draw, p in enumerate(plants):
+                jobs.append(Job(k, draw, label, None if builtin else ref.target, p, t, c, cost))
+    return jobs, unavailable
+
+
+def simulate_run(plant_spec: PlantSpec, task: TaskSpec, controller: ControllerSpec,
+                 factory: Callable | None = None, name: str = "run"):
+    """One closed-loop run, its recording (status ``failed`` at a fault, not raised).
+
+    As :func:`afc_mj.run.runs.simulate`, with the plant from
+    :func:`afc_mj.physics.unilateral.build_any` (so the unilateral plant runs too).
+    """
+    check_against_plant(task, plant_spec)
+    plant = build_any(plant_spec)
+    ctrl = (build_controller(plant, task, controller) if factory is None
+            else factory(plant, task, controller))
+    if realism.needed(task):
+        ctrl = realism.Realism(ctrl, plant, task)
+    meta = {"law": controller.law, "case": name}
+    try:
+        rec = None
+        if factory is None and _fast_run is not None:
+            try:  # the fused loop: loop.run's contract at ~10x the speed, or None if unsupported
+                rec = _fast_run(plant, ctrl, Task(task), metadata=meta, name=name)
+            except loop.RunFailed:
+                raise
+            except Exception:  # noqa: BLE001 (an optimization: the reference loop decides)
+                rec = None
+        if rec is None:
+            rec = loop.run(plant, ctrl, Task(task), metadata=meta, name=name)
+    except loop.RunFailed as err:
+        rec = err.recording
+    return health.apply(rec)
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def run_job(job: Job) -> tuple[tuple[int, int, str], dict[str, Any], float]:
+    """Worker: one job's metrics (or ``n/a``, or a failure with its cause)."""
+    t0 = time.perf_counter()
+    try:
+        factory = None if job.target is None else load_factory(job.target)
+        rec = simulate_run(job.plant, job.task, job.controller, factory, name=job.label)
+        res = scorecard.run_result(rec)
+    except NotImplementedError as err:
+        res = {"status": "n/a", "detail": _one_line(err)}
+    except Exception as err:  # noqa: BLE001 (a user's controller may raise anything)
+        if job.target is None and not isinstance(err, SpecError):
+            raise  # a bug of the built-in laws is not a score
+        res = {"status": "failed", "cause": "exception", "t_fault": None, "flags": [],
+               "detail": _one_line(err), **{m: None for m in ("rms_err", "max_err", "force_err",
+                                                             "effort", "contact_fraction", "max_gap")}}
+    return (job.cell, job.draw, job.label), res, time.perf_counter() - t0
+
+
+class WorkerDied(RuntimeError):
+    """A worker process ended without returning its runs (killed, out of memory)."""
+
+
+def execute(jobs: list[Job], *, workers: int | None = None, report: Reporter | None = None,
+            on_done: Callable[[tuple, dict, float], None] | None = None) -> dict[tuple, dict]:
+    """Run ``jobs`` (longest first) in ``workers`` processes; results by (cell, draw, law)."""
+    order = sorted(range(len(jobs)), key=lambda i: -jobs[i].cost)
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs) or 1))
+    results: dict[tuple, dict] = {}
+
+    def done(key, res, seconds):
+        results[key] = res
+        if on_done:
+            on_done(key, res, seconds)
+
+    if workers == 1:
+        for i in order:
+            done(*run_job(jobs[i]))
+        return results
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+    try:
+        futures = [pool.submit(run_job, jobs[i]) for i in order]
+        for fut in as_completed(futures):
+            done(*fut.result())
+    except BrokenProcessPool:
+        _stop(pool)
+        raise WorkerDied("a worker process died (killed or out of memory); rerun the evaluation") from None
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+    return results
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    import multiprocessing
+
+    pool.shutdown(wait=False, cancel_futures=True)
+    for child in multiprocessing.active_children():
+        child.terminate()
+
+
+# ----------------------------------------------------------------------------- the evaluation
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{platform.platform()}, {cpu}, {os.cpu_count()} CPUs"
+
+
+def _strip_paths(d: dict) -> dict:
+    d = dict(d)
+    d.pop("source", None)
+    if "mjcf" in d:
+        try:
+            d["mjcf"] = hashlib.sha256(Path(d["mjcf"]).read_bytes()).hexdigest()
+        except OSError:
+            d["mjcf"] = None
+    return d
+
+
+def specs_hash(jobs: list[Job], ref: ControllerRef) -> str:
+    """SHA-256 (16 hex digits) of every run of a cell: specs (MJCF by content) and controller."""
+    items = sorted(json.dumps({"law": j.label, "draw": j.draw,
+                               "factory": None if j.target is None else ref.text,
+                               "plant": _strip_paths(spec_json(j.plant)),
+                               "task": _strip_paths(spec_json(j.task)),
+                               "controller": _strip_paths(spec_json(j.controller))},
+                              sort_keys=True, default=str) for j in jobs)
+    return hashlib.sha256("\n".join(items).encode()).hexdigest()[:16]
+
+
+def suite_file(suite: Suite) -> str:
+    try:
+        return f"suites/{suite.path.resolve().relative_to(suites_folder().resolve())}"
+    except ValueError:
+        return str(suite.path)
+
+
+def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
+             report: Reporter | None = None) -> dict[str, Any]:
+    """The scorecard document of ``ref`` and the baselines on every cell of ``suite``."""
+    t0 = time.perf_counter()
+    jobs, unavailable = plan(suite, ref)
+    laws = laws_of(suite, ref)
+    per_cell = {k: sum(1 for j in jobs if j.cell == k) for k in range(len(suite.cells))}
+    finished = dict.fromkeys(per_cell, 0)
+    cells_done = 0
+    details: set[str] = set()
+    if report:
+        report(f"[{suite.name}] {len(suite.cells)} cells, {len(jobs)} runs, {ref.label} and "
+               f"{', '.join(laws[1:])}, {workers or os.cpu_count()} job(s)")
+
+    def on_done(key, res, seconds):
+        nonlocal cells_done
+        k = key[0]
+        finished[k] += 1
+        if report and res.get("detail") and res["detail"] not in details:
+            details.add(res["detail"])
+            report(f"[{suite.name}] {suite.cells[k].id} {key[2]} draw {key[1]}: {res['status']}: "
+                   f"{res['detail']}")
+        if report and finished[k] == per_cell[k]:
+            cells_done += 1
+            report(f"[{suite.name} {cells_done}/{len(suite.cells)}] {suite.cells[k].id}: {per_cell[k]} runs, "
+                   f"{time.perf_counter() - t0:.0f} s")
+
+    results = execute(jobs, workers=workers, report=report, on_done=on_done)
+    cells = []
+    for k, cell in enumerate(suite.cells):
+        entries = {}
+        for law in laws:
+            if (k, law) in unavailable:
+                entries[law] = scorecard.aggregate(cell, None, suite.alpha, unavailable[(k, law)])
+                continue
+            runs = [results[(k, d, law)] for d in range(cell.draws)]
+            na = [r for r in runs if r["status"] == "n/a"]
+            if na:
+                entries[law] = scorecard.aggregate(cell, None, suite.alpha, na[0]["detail"])
+            else:
+                entries[law] = scorecard.aggregate(cell, runs, suite.alpha)
+        scorecard.add_scores(entries, suite.reference)
+        cells.append({"id": cell.id, "plant": cell.plant, "condition": cell.condition, "kind": cell.kind,
+                      "params": cell.definition()["params"], "metrics": list(cell.metrics),
+                      "duration": cell.duration, "window": cell.window, "draws": cell.draws,
+                      "specs_hash": specs_hash([j for j in jobs if j.cell == k], ref), "results": entries})
+    elapsed = time.perf_counter() - t0
+    doc = {
+        "schema": scorecard.SCHEMA_ID,
+        "suite": {"name": suite.name, "version": suite.version, "base_version": suite.base_version,
+                  "file": suite_file(suite), "quick": suite.quick,
+                  "selected": suite.selected, "alpha": suite.alpha,
+                  "reference": suite.reference, "baselines": list(suite.baselines), "cells": len(cells)},
+        "controller": {"label": ref.label, "spec": ref.text, "builtin": ref.builtin},
+        "laws": laws,
+        "environment": {"afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
+                        "numpy_version": np.__version__, "python": sys.version.split()[0],
+                        "machine": machine(),
+                        "created": f"{time.strftime('%Y-%m-%dT%H:%M:%S%z')} ({len(jobs)} runs in "
+                                   f"{elapsed:.1f} s wall, {workers or os.cpu_count()} job(s))"},
+        "score": {"formula": scorecard.SCORE_FORMULA, "overall": scorecard.OVERALL_FORMULA,
+                  "reference": suite.reference},
+        "metrics": scorecard.METRIC_DOCS,
+        "cells": cells,
+        "summary": scorecard.summary(cells, laws),
+    }
+    return doc
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
+    """``afc-mj evaluate``'s arguments (``subparsers`` from ``add_subparsers``)."""
+    p = subparsers.add_parser(
+        "evaluate", help="score a controller on a benchmark suite against the built-in laws",
+        description="Run every cell of a suite for CONTROLLER and the built-in fuzzy, pd and "
+                    "regressor laws; write DIR/scorecard.{md,csv,json,png} (docs/evaluate.md).")
+    p.add_argument("controller", metavar="CONTROLLER",
+                   help=f"a built-in law ({', '.join(LAWS)}) or a factory path.py:Name / module:Name, "
+                        "factory(plant, task_spec, controller_spec) -> Controller")
+    p.add_argument("--suite", default="v1", help="a bundled suite's name or a .toml file (default: v1)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="parallel worker processes (default: number of CPUs; results are identical)")
+    p.add_argument("--quick", action="store_true",
+                   help="the suite's tiny version ([quick]: short runs, few draws) for smoke tests")
+    p.add_argument("--cells", default=None,
+                   help="only the cells whose id (plant/name) matches one of these comma-separated "
+                        "patterns, e.g. 'arm_*/nominal,wheel/*'")
+    p.add_argument("--limit", type=_positive_int, default=None, metavar="N", help="only the first N cells")
+    p.add_argument("--no-plot", action="store_true", help="skip the figure")
+    return p
+
+
+class _Terminated(BaseException):
+    pass
+
+
+def _on_term(signum, frame):
+    raise _Terminated()
+
+
+def evaluate_command(args: argparse.Namespace, report: Reporter | None = None) -> int:
+    """Exit status: 0 scorecard written (failed runs are scored as failures); 1 a worker died;
+    2 bad input (one line on stderr); 130 / 143 interrupted by SIGINT / SIGTERM."""
+    from ..run.output import check_folder
+
+    report = report or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    previous = signal.signal(signal.SIGTERM, _on_term)
+    try:
+        ref = parse_controller(args.controller)
+        suite = load_suite(args.suite, quick=args.quick)
+        patterns = [p.strip() for p in args.cells.split(",") if p.strip()] if args.cells else None
+        suite = select(suite, patterns, args.limit)
+        check_folder(args.out)
+        doc = evaluate(suite, ref, workers=args.jobs, report=report)
+        paths = scorecard.write(doc, args.out, plot=not args.no_plot)
+    except KeyboardInterrupt:
+        print("afc-mj: interrupted by SIGINT; no scorecard written", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print("afc-mj: interrupted by SIGTERM; no scorecard written", file=sys.stderr)
+        return 143
+    except (SpecError, WorkerDied) as err:
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        print(f"afc-mj: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT if isinstance(err, SpecError) else EXIT_FAILED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    report(f"scorecard of {ref.label} on {doc['suite']['version']} in {paths[0].parent}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m afc_mj.suite.evaluate CONTROLLER ...`` (until ``afc-mj evaluate`` is wired)."""
+    parser = argparse.ArgumentParser(prog="afc-mj")
+    parser.add_argument("--debug", action="store_true")
+    add_evaluate_parser(parser.add_subparsers(dest="command", required=True))
+    return evaluate_command(parser.parse_args(["evaluate", *(sys.argv[1:] if argv is None else argv)]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
