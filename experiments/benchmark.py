@@ -63,9 +63,16 @@ def bare_us(run: RunSpec, steps: int) -> float:
 
 
 def closed_us(run: RunSpec, duration: float, engine: str) -> float:
-    t0 = time.perf_counter()
-    rec = simulate(run, duration=duration, engine=engine)
-    return (time.perf_counter() - t0) / rec.metadata["steps"] * 1e6
+    """Microseconds per control step of the closed loop, without the per-run set-up (plant
+    and controller build, fused-loop preparation): the difference of a run of ``duration``
+    and one of a fifth of it, over the difference of their steps."""
+    times, steps = [], []
+    for d in (duration / 5, duration):
+        t0 = time.perf_counter()
+        rec = simulate(run, duration=d, engine=engine)
+        times.append(time.perf_counter() - t0)
+        steps.append(rec.metadata["steps"])
+    return (times[1] - times[0]) / (steps[1] - steps[0]) * 1e6
 
 
 _JIT = ("import time; t0 = time.perf_counter(); from afc_mj.control.compiled import compile_all; "
