@@ -13,7 +13,11 @@ shared and noisy, so compare the ratios):
 
     python experiments/benchmark.py [--duration 5] [--repeat 3] [--no-paper] [--json out.json]
 
+* the batched engine (``afc_mj.run.batched.benchmark_batch``): Example 1 Case 2 fuzzy on
+  N = 256 and 1024 sims, 2 threads, against open-loop ``Batch.rollout``.
+
 ``--json`` writes ``[{"plant", "law", "engine", "bare_us", "closed_us", "ratio"}, ...,
+{"engine": "batched", "nsim", "rollout_us", "closed_us", "ratio", ...},
 {"jit_cold_s", "jit_warm_s"}, {"paper_wall_s", "paper_wall_cold_s"}]``.
 """
 
@@ -101,6 +105,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per timing")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions; the best is kept")
     ap.add_argument("--no-paper", action="store_true", help="skip the afc-mj run paper timing")
+    ap.add_argument("--batch-duration", type=float, default=2.0,
+                    help="simulated seconds of the batched-engine timing")
     ap.add_argument("--json", type=Path, help="write the results as JSON")
     args = ap.parse_args()
     rows = []
@@ -117,6 +123,18 @@ def main() -> None:
                          "closed_us": round(closed, 3), "ratio": round(closed / bare, 3)})
             line += f"{closed:13.2f} {closed / bare:6.2f} "
         print(line, flush=True)
+    from afc_mj.run.batched import benchmark_batch
+
+    for nsim in (256, 1024):
+        b = benchmark_batch(nsim, args.batch_duration, 2)
+        row = {"plant": "arm_circle", "law": "fuzzy", "engine": "batched", "nsim": nsim,
+               "nthread": 2, "rollout_us": round(b["rollout_us"], 3),
+               "closed_us": round(b["closed_loop_us"], 3), "ratio": round(b["ratio"], 3),
+               "cpu_ratio": round(b["cpu_ratio"], 3)}
+        rows.append(row)
+        print(f"batched, Example 1 Case 2 fuzzy, N = {nsim}, 2 threads: rollout {row['rollout_us']:.2f} "
+              f"us/sim-step, closed loop {row['closed_us']:.2f}, ratio {row['ratio']:.2f} (CPU "
+              f"{row['cpu_ratio']:.2f})", flush=True)
     with tempfile.TemporaryDirectory() as cold, tempfile.TemporaryDirectory() as warm:
         jit = {"jit_cold_s": round(jit_seconds(cold), 3)}
         jit_seconds(warm)
