@@ -46,7 +46,14 @@ class GeometryProbe:
 # the plant's own gains), measured (0.68, 1.0, 0.083, 0.024 rad) and rounded up: the arm's
 # PD sags under gravity (Case 4 of the paper), the wheel's phi starts 1 rad off its
 # reference cos t. A sign error in the law makes all of these diverge.
-BOUNDS = {"arm_circle": 0.8, "wheel": 1.0 + 1e-9, "three_link_arm": 0.1, "diff_drive": 0.05}
+BOUNDS = {"arm_circle": 0.8, "wheel": 1.0 + 1e-9, "three_link_arm": 0.1, "diff_drive": 0.05,
+          "arm_ring": 0.8}  # the ring: arm_circle's arm pressing on contact, same PD sag
+
+
+def test_every_bundled_plant_is_covered():
+    from afc_mj.physics.mjcf import bundled_plants
+
+    assert set(bundled_plants()) == set(BOUNDS)
 
 
 @pytest.mark.parametrize("plant_name", list(BOUNDS))
