@@ -1501,7 +1501,8 @@ def test_sigterm_at_several_moments_then_a_rerun_completes(tmp_path, capsys):
     """One folder, three interrupted invocations of the same command (each kept what the
     previous ones finished), then the command once more to the end."""
     out = tmp_path / "out"
-    args = ["run", "example1", "--duration", "2", "--no-plots", "--jobs", "1", "--out", str(out)]
+    args = ["run", "example1", "--duration", "2", "--no-plots", "--jobs", "1", "--engine",
+            "reference", "--out", str(out)]
     kept: list[str] = []
     for moment in (_moment_manifest, _moment_after_one_run, _moment_mid_run):
         cmd = Cli(args, tmp_path)
@@ -1520,7 +1521,8 @@ def test_sigkill_of_the_command_then_a_rerun_completes(tmp_path, capsys):
     """Nothing can run at SIGKILL: the manifest stays 'running' and the save in progress may
     leave its temporary file, but every recording present loads and a rerun finishes."""
     out = tmp_path / "out"
-    args = ["run", "example1", "--duration", "2", "--no-plots", "--jobs", "1", "--out", str(out)]
+    args = ["run", "example1", "--duration", "2", "--no-plots", "--jobs", "1", "--engine",
+            "reference", "--out", str(out)]
     cmd = Cli(args, tmp_path)
     _moment_mid_run(cmd, out)
     cmd.proc.kill()
@@ -1547,7 +1549,10 @@ def test_sigterm_to_the_group_while_drawing_figures_leaves_no_partial_file(tmp_p
 
 def test_sigint_to_the_process_group_stops_workers_quietly(tmp_path, capsys):
     out = tmp_path / "out"
-    args = ["run", "example1", "--duration", "6", "--no-plots", "--jobs", "2", "--out", str(out)]
+    # The reference engine (~0.1 ms per step): the compiled one ends a 6 s run in 0.1 s, before
+    # the signal can arrive.
+    args = ["run", "example1", "--duration", "6", "--no-plots", "--jobs", "2", "--engine",
+            "reference", "--out", str(out)]
     cmd = Cli(args, tmp_path)
     cmd.wait_until(lambda: len(cmd.workers()) == 2)
     time.sleep(0.3)
@@ -1559,7 +1564,10 @@ def test_sigint_to_the_process_group_stops_workers_quietly(tmp_path, capsys):
 
 def test_a_killed_worker_is_one_error_line_and_a_rerun_completes(tmp_path, capsys):
     out = tmp_path / "out"
-    args = ["run", "example1", "--duration", "6", "--no-plots", "--jobs", "2", "--out", str(out)]
+    # The reference engine (~0.1 ms per step): the compiled one ends a 6 s run in 0.1 s, before
+    # the signal can arrive.
+    args = ["run", "example1", "--duration", "6", "--no-plots", "--jobs", "2", "--engine",
+            "reference", "--out", str(out)]
     cmd = Cli(args, tmp_path)
     cmd.wait_until(lambda: len(cmd.workers()) == 2)
     time.sleep(0.3)
