@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import traceback
@@ -21,6 +20,7 @@ from pathlib import Path
 import mujoco
 
 from . import __version__, paper, render
+from .cli_args import positive_int, positive_seconds
 from .control.build import ENGINES
 from .physics.mjcf import bundled_plants
 from .report.page import write_report
@@ -30,26 +30,6 @@ from .specs.controller import LAWS
 from .specs.errors import SpecError
 from .study import add_study_parser, study_command
 from .suite.evaluate import add_evaluate_parser, evaluate_command
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,10 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"with --plant: {', '.join(LAWS)}, all, or a .toml file with a "
                           "[controller] table (default: fuzzy)")
     run.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
-    run.add_argument("--duration", type=_positive_seconds, default=None,
+    run.add_argument("--duration", type=positive_seconds, default=None,
                      help="simulated seconds per run (default: the task's, 20 in the paper)")
     run.add_argument("--no-plots", action="store_true", help="skip the figures")
-    run.add_argument("--jobs", type=_positive_int, default=None,
+    run.add_argument("--jobs", type=positive_int, default=None,
                      help="runs in parallel processes (default: number of CPUs)")
     run.add_argument("--engine", choices=ENGINES, default="compiled",
                      help="compiled (numba kernels, default) or reference (the numpy laws)")

@@ -51,6 +51,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .cli_args import positive_float
 from .physics.build import build_plant
 from .physics.geometry import efc_jacobian
 from .run.recording import Recording
@@ -610,16 +611,6 @@ def _load(path: Path) -> Recording:
 # --------------------------------------------------------------------------- command line
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def _even_pixels(text: str) -> int:
     try:
         value = int(text)
@@ -637,7 +628,7 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("recording", type=Path, help="a recording (.npz) written by afc-mj run")
     p.add_argument("--out", type=Path, default=None,
                    help="the video (.mp4; default: the recording's path with .mp4)")
-    p.add_argument("--fps", type=_positive_float, default=30.0,
+    p.add_argument("--fps", type=positive_float, default=30.0,
                    help="frames per simulated second (default: 30; real time)")
     p.add_argument("--camera", default=None,
                    help="a camera of the model (default: its first, e.g. 'plane' or 'track')")

@@ -9,35 +9,15 @@ the field), 130 / 143 interrupted by SIGINT / SIGTERM (rerun the same command to
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import traceback
 from pathlib import Path
 
+from ..cli_args import positive_int, positive_seconds
 from ..specs.errors import SpecError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
-    return value
 
 
 def bundled_studies() -> dict[str, Path]:
@@ -70,16 +50,16 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("study", help="a study file (.toml) or a bundled study's name "
                                  f"({', '.join(bundled_studies()) or 'none'})")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--workers", type=_positive_int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="local processes (default: one per CPU); with --scheduler local, Dask workers")
     p.add_argument("--scheduler", default=None,
                    help="a Dask scheduler address (tcp://host:port), or 'local' for a new Dask "
                         "LocalCluster (needs afc_mj[dask]); default: local processes")
-    p.add_argument("--chunk", type=_positive_int, default=None,
+    p.add_argument("--chunk", type=positive_int, default=None,
                    help="runs per chunk (default: the study's, else about four chunks per worker)")
-    p.add_argument("--limit", type=_positive_int, default=None,
+    p.add_argument("--limit", type=positive_int, default=None,
                    help="run only N runs, spread evenly over the study's groups")
-    p.add_argument("--duration", type=_positive_seconds, default=None,
+    p.add_argument("--duration", type=positive_seconds, default=None,
                    help="simulated seconds of every run (default: the study's or the task's)")
     p.add_argument("--quick", action="store_true",
                    help="a scaled-down study: the study's [quick] limit and duration (default 6 runs of 1 s)")

@@ -45,6 +45,7 @@ import mujoco
 import numpy as np
 
 from .. import __version__, realism
+from ..cli_args import positive_int
 from ..control.build import available_laws, build_controller
 from ..physics.unilateral import build_any
 from ..run import health, loop
@@ -459,16 +460,6 @@ def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
 # ----------------------------------------------------------------------------- command line
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
-
-
 def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     """``afc-mj evaluate``'s arguments (``subparsers`` from ``add_subparsers``)."""
     p = subparsers.add_parser(
@@ -480,14 +471,14 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                         "factory(plant, task_spec, controller_spec) -> Controller")
     p.add_argument("--suite", default="v1", help="a bundled suite's name or a .toml file (default: v1)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                    help="parallel worker processes (default: number of CPUs; results are identical)")
     p.add_argument("--quick", action="store_true",
                    help="the suite's tiny version ([quick]: short runs, few draws) for smoke tests")
     p.add_argument("--cells", default=None,
                    help="only the cells whose id (plant/name) matches one of these comma-separated "
                         "patterns, e.g. 'arm_*/nominal,wheel/*'")
-    p.add_argument("--limit", type=_positive_int, default=None, metavar="N", help="only the first N cells")
+    p.add_argument("--limit", type=positive_int, default=None, metavar="N", help="only the first N cells")
     p.add_argument("--no-plot", action="store_true", help="skip the figure")
     return p
 
