@@ -191,10 +191,11 @@ def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = N
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """End the simulation workers now (they write no files: the parent saves)."""
-    pool.shutdown(wait=False, cancel_futures=True)
+    """End the simulation workers now (they write no files: the parent saves), then let the
+    pool's manager thread finish, so that nothing of it is left for the interpreter's exit."""
     for child in multiprocessing.active_children():
         child.kill()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _fault_text(rec: Recording) -> str:
