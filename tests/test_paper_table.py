@@ -1,7 +1,7 @@
 """Every number of the paper's table (``afc_mj/paper.py``) against Chang & Chen, Sec. VI.
 
 Line numbers ("l. 588") refer to the extracted text of the paper
-(``/work/shared/seed/000_b57fc6c11dcdc53f.txt``). The expected values below are typed from the
+(``shared/seed/000_b57fc6c11dcdc53f.txt`` beside the project). The expected values below are typed from the
 paper, never imported from the table; each spec of the table is compared as a whole
 (dataclass equality covers every field), then its signals / memberships are evaluated
 against the printed formulas, so a parametrization slip (a sign convention of the sigmoid, a
