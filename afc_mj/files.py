@@ -40,6 +40,12 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+def is_path(text: str) -> bool:
+    """The one rule for NAME_OR_TOML arguments (plants, studies, suites, controllers): text
+    ending in ``.toml`` or holding a path separator is a path, anything else a bundled name."""
+    return text.endswith(".toml") or "/" in text or "\\" in text
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import mujoco
 
+from ..files import is_path
 from ..specs.errors import SpecError
 
 
@@ -36,7 +37,7 @@ def bundled_plants() -> dict[str, Path]:
 def resolve_plant_file(plant: str | Path) -> Path:
     """A plant TOML path from a path or a bundled plant's name (module docstring)."""
     text = str(plant)
-    if text.endswith(".toml") or "/" in text or "\\" in text:
+    if is_path(text):
         return Path(text)
     bundled = bundled_plants()
     if text in bundled:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from .. import paper
 from ..control.build import available_laws
+from ..files import is_path
 from ..physics.mjcf import bundled_plants, resolve_plant_file
 from ..report.metrics import run_metrics, write_table
 from ..specs.controller import LAWS, ControllerSpec
@@ -164,7 +165,7 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
         raise SpecError(f"{f.path}: task: the plant file has no [task] table; give --task T.toml")
     base = f.controller or (default_case.controller if default_case else None)
     choice = "fuzzy" if controller is None else str(controller)
-    if choice.endswith(".toml") or "/" in choice:
+    if is_path(choice):
         return p, t, [load_controller(choice)]
     if choice != "all" and choice not in LAWS:
         raise SpecError(f"{choice}: --controller: expected one of {', '.join(LAWS)}, all, or a "

@@ -15,6 +15,7 @@ import traceback
 from pathlib import Path
 
 from ..cli_args import positive_int, positive_seconds
+from ..files import is_path
 from ..specs.errors import SpecError
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -31,7 +32,7 @@ def bundled_studies() -> dict[str, Path]:
 
 def resolve_study(text: str) -> Path:
     """A path (ends in ``.toml`` or contains ``/``) or a bundled study's name."""
-    if text.endswith(".toml") or "/" in text:
+    if is_path(text):
         return Path(text)
     found = bundled_studies()
     if text not in found:

@@ -65,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from ..files import is_path
 from ..run.recording import spec_json
 from ..run.runs import RunSpec
 from ..specs.controller import AdaptationSpec, ControllerSpec, PartitionSpec, SetsSpec
@@ -502,7 +503,7 @@ class _Reader:
 
 
 def _is_path(text: str) -> bool:
-    return text.endswith(".toml") or "/" in text
+    return is_path(text)
 
 
 def _resolve(base: Path, text: str) -> str:

@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from ..files import is_path
 from ..specs.errors import SpecError
 from ..specs.toml import read_toml
 
@@ -178,7 +179,7 @@ def bundled_suites() -> dict[str, Path]:
 def resolve_suite(text: str | Path) -> Path:
     """A suite file from a bundled suite's name (``v1``) or a ``.toml`` path."""
     s = str(text)
-    if s.endswith(".toml") or "/" in s or "\\" in s:
+    if is_path(s):
         return Path(s)
     known = bundled_suites()
     if s in known:
@@ -258,7 +259,7 @@ def _cell(src: str, k: int, raw, base_dir: Path, duration: float, window: float)
     if not isinstance(plant, str) or not plant:
         raise _err(src, f"{where}.plant", f"expected a bundled plant's name or a .toml path, got {plant!r}")
     plant_file = plant
-    if plant.endswith(".toml") or "/" in plant:
+    if is_path(plant):
         plant_file = str((base_dir / plant).resolve())
     try:
         kind = plant_kind(plant_file)
