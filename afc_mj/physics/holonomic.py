@@ -34,7 +34,32 @@ MANIFOLD_TOL = 1e-6  # max |residual| of the initial state (m or rad), and of J 
 PARTITION_COND_MAX = 20.0
 
 
-class HolonomicPlant(MjPlant):
+class HolonomicReadings:
+    """What every plant with a holonomic constraint hands out from its cache: the readings,
+    ``J``, ``L`` and the observation's geometry (measured, or frozen at reset when nominal).
+    Subclasses fill ``_cache``, ``_J``, ``_L``, ``_J0``, ``_L0``."""
+
+    def readings(self) -> dict[str, np.ndarray]:
+        """Force in N (``lambda_newton``), ``violation`` (m or rad), ``phi`` and ``jqd``
+        (spec's units), for the state at the start of the last step."""
+        return {k: v for k, v in self._cache.items() if k != "lambda"}
+
+    def jacobian(self) -> np.ndarray:
+        """``J(q)`` (n_rows x n) in the spec's units at the last geometry refresh: every step
+        with ``geometry = "measured"``, else the reset (the observations' nominal J)."""
+        return self._J
+
+    def L(self) -> np.ndarray:
+        """``L(q1)`` (n x kappa) of (8), refreshed as :meth:`jacobian`."""
+        return self._L
+
+    def geometry(self) -> dict[str, np.ndarray]:
+        if self.spec.holonomic.geometry == "measured":
+            return {"J": self._J, "L": self._L}
+        return {"J": self._J0, "L": self._L0}
+
+
+class HolonomicPlant(HolonomicReadings, MjPlant):
     """A plant whose named equality constraints carry lambda.
 
     ``multiplier`` (shape ``(n_rows,)``, the spec's units) is the equality force over the
@@ -298,22 +323,3 @@ class HolonomicPlant(MjPlant):
     def multiplier(self) -> np.ndarray:
         """lambda over the last period (spec's units); NaN before the first step."""
         return self._cache["lambda"] if self._measured else np.full(self.n_rows, np.nan)
-
-    def readings(self) -> dict[str, np.ndarray]:
-        """Force in N (``lambda_newton``), ``violation`` (m or rad), ``phi`` and ``jqd``
-        (spec's units), for the state at the start of the last step."""
-        return {k: v for k, v in self._cache.items() if k != "lambda"}
-
-    def jacobian(self) -> np.ndarray:
-        """``J(q)`` (n_rows x n) in the spec's units at the last geometry refresh: every step
-        with ``geometry = "measured"``, else the reset (the observations' nominal J)."""
-        return self._J
-
-    def L(self) -> np.ndarray:
-        """``L(q1)`` (n x kappa) of (8), refreshed as :meth:`jacobian`."""
-        return self._L
-
-    def geometry(self) -> dict[str, np.ndarray]:
-        if self.spec.holonomic.geometry == "measured":
-            return {"J": self._J, "L": self._L}
-        return {"J": self._J0, "L": self._L0}

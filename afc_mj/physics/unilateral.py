@@ -43,6 +43,7 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..tasks import Task
 from .geometry import GeometryError, holonomic_L
+from .holonomic import HolonomicReadings
 from .mjplant import MjPlant, _id
 
 MARKER = "afc_mj.unilateral"
@@ -78,7 +79,7 @@ def _marker_geoms(model: mujoco.MjModel) -> tuple[str, str] | None:
     return None
 
 
-class UnilateralPlant(MjPlant):
+class UnilateralPlant(HolonomicReadings, MjPlant):
     """A holonomic-looking plant whose constraint is a one-sided contact (module docstring).
 
     Observations carry ``lam`` (shape ``(1,)``, the spec's units; 0 while the tip is off the
@@ -289,20 +290,6 @@ class UnilateralPlant(MjPlant):
     def multiplier(self) -> np.ndarray:
         """lambda over the last period (spec's units, >= 0); NaN before the first step."""
         return self._cache["lambda"] if self._measured else np.full(1, np.nan)
-
-    def readings(self) -> dict[str, np.ndarray]:
-        return {k: v for k, v in self._cache.items() if k != "lambda"}
-
-    def jacobian(self) -> np.ndarray:
-        return self._J
-
-    def L(self) -> np.ndarray:
-        return self._L
-
-    def geometry(self) -> dict[str, np.ndarray]:
-        if self.spec.holonomic.geometry == "measured":
-            return {"J": self._J, "L": self._L}
-        return {"J": self._J0, "L": self._L0}
 
 
 def _sparse_rows(d: mujoco.MjData, rows: np.ndarray, nv: int) -> np.ndarray:
