@@ -149,7 +149,8 @@ def _metadata(plant, controller, task: Task, rows: int, extra, fault) -> dict[st
         "plant": spec_json(plant.spec),
         "task": spec_json(task.spec),
         "controller": None,
-        "sources": sources(plant.spec, task.spec),
+        # the caller's (runs.simulate adds the controller file) or the plant's and task's
+        "sources": (extra or {}).get("sources") or sources(plant.spec, task.spec),
         "status": "complete" if fault is None else "failed",
         "fault": None if fault is None else {"t": fault.t, "cause": fault.cause,
                                              "detail": fault.detail},
