@@ -32,7 +32,8 @@ The condition then changes the task or the plant:
 * ``contact_force``: another desired multiplier ``lambda_d`` (holonomic and unilateral plants).
 
 The version (:attr:`Suite.version`) is ``<name>-<10 hex digits>``: the SHA-256 of the
-canonical JSON of the suite's settings and of every cell with its defaults filled in. Changing
+canonical JSON of the suite's settings (with the MuJoCo minor version, :func:`engine_version`)
+and of every cell with its defaults filled in. Changing
 any cell (a value, a metric, the order, a cell more or less) changes it; comments and layout
 do not. ``--quick`` and a cell selection run another set of cells, so they have their own
 version (the full suite's stays in :attr:`Suite.base_version`).
@@ -49,6 +50,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from ..files import is_path
@@ -150,11 +152,22 @@ class Suite:
 
     def settings(self) -> dict[str, Any]:
         return {"name": self.name, "alpha": self.alpha, "reference": self.reference,
-                "baselines": list(self.baselines), "quick": self.quick}
+                "baselines": list(self.baselines), "quick": self.quick,
+                "engine": engine_version()}
 
 
 def _canon(v):
     return [_canon(x) for x in v] if isinstance(v, tuple | list) else v
+
+
+def engine_version() -> str:
+    """The physics engine the scores come from: ``"mujoco-<major>.<minor>"``.
+
+    Part of the suite's version, so scores from different MuJoCo minor versions (whose solvers
+    may step differently) never share a version; patch releases are taken as comparable.
+    """
+    major, minor = mujoco.__version__.split(".")[:2]
+    return f"mujoco-{major}.{minor}"
 
 
 def suite_version(name: str, settings: dict[str, Any], cells) -> str:
