@@ -16,8 +16,15 @@
        integrator: "discrete" solves the constraint implicitly at the end of the step, so the
        equality below may be (near) rigid at this timestep without going unstable; the explicit
        integrators clamp solref[0] to 2 * timestep, which lets a moving target lag by ~2 ms.
-       gravity: 9.8 m/s^2 as in Example 1, in the arm's plane. -->
-  <option timestep="0.001" integrator="discrete" gravity="0 -9.8 0">
+       gravity: 9.8 m/s^2 as in Example 1, in the arm's plane.
+       solver: PGS, which solves this model's single equality row exactly in every step. MuJoCo
+       sizes a row's regularizer from its inverse weight at qpos0, where this arm is straight
+       (q = 0) and the tendon's Jacobian is zero: the weight is 0, the regularizer sits at
+       MuJoCo's floor, and Newton (the default) then accepts its warm start without iterating
+       in about half of the steps, so the reported lambda of an arm held still wanders by
+       +-2.3 % (+-4.6 % at lambda = 5) while q does not move. PGS reports it to rounding
+       (tests/test_statics.py); the motion is the same to 1e-12. -->
+  <option timestep="0.001" integrator="discrete" gravity="0 -9.8 0" solver="PGS">
     <!-- refsafe off: keep the authored equality stiffness below (the discrete integrator is
          stable for any solref). -->
     <flag refsafe="disable" contact="disable"/>

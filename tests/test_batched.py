@@ -7,8 +7,10 @@ run's loop does, and is bit for bit with it everywhere but two places, for state
 * an Example 1 arm run with realism (reference loop, lambda = efc_force): the batch recovers
   efc_force from qfrc_constraint = fl(J2 f), but |J2| = 0.707 < 1 fits two neighbouring floats
   in ~38 % of the steps, so lambda can be 1 ulp off; the force law feeds it back and the
-  trajectory then differs at the rounding level (ARM_RTOL; measured <= 7.4e-10 of each array's
-  scale over 20 s).
+  trajectory then differs at the rounding level. That run (noise and a 2-step delay in the
+  force loop) is unstable: both engines stop it at the same row (t = 0.159 s, MuJoCo rejects
+  a 1e10 N m torque), and the 1-ulp difference grows with the divergence (ARM_RTOL; measured
+  <= 2e-8 of each array's scale with the model's PGS solver, 7.4e-10 with Newton).
   The three-link arm's three nonzero J_j pin efc_force down: bit for bit.
 * the diff-drive robot's slip under the reference loop (numpy's BLAS order, SLIP_ATOL).
 """
@@ -30,7 +32,11 @@ from afc_mj.specs.task import NoiseSpec
 from afc_mj.specs.toml import load_file
 
 DURATION = 0.3  # s: 300 control steps per run
-ARM_RTOL = 1e-9  # of each array's max |value| (module docstring)
+ARM_RTOL = 1e-7  # of each array's max |value| (module docstring)
+# The readings that sit at rounding level in that run follow the state's differences
+# (measured 5.9e-12 rad in q, 1.7e-9 rad/s in qd): jqd = 2 l1 l2 sin q2 qd2 (m^2/s), the
+# violation (m) and phi (m^2) of the circle. Measured: 3.4e-9, 1.4e-12, 4.1e-12.
+ARM_NOISY_ATOL = {"jqd": 1e-8, "violation": 1e-11, "phi": 1e-11}
 SLIP_ATOL = 1e-15  # m/s
 
 
@@ -109,7 +115,10 @@ def arm_runs() -> list[RunSpec]:
 def test_arm_fuzzy_cases_match_single_runs():
     runs = arm_runs()
     for run, rec in zip(runs, simulate_batch(runs, duration=DURATION, nthread=2), strict=True):
-        assert_same(rec, single(run), rtol=ARM_RTOL if run.case == "noisy" else 0.0)
+        if run.case == "noisy":
+            assert_same(rec, single(run), rtol=ARM_RTOL, atol=ARM_NOISY_ATOL)
+        else:
+            assert_same(rec, single(run))
 
 
 def test_arm_pd_cases_bit_for_bit():

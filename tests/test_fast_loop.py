@@ -45,7 +45,7 @@ from afc_mj.report.metrics import run_metrics
 from afc_mj.run import fast, loop
 from afc_mj.run.commands import case_run, plant_specs
 from afc_mj.specs.controller import Gains
-from afc_mj.specs.task import DisturbanceSpec
+from afc_mj.specs.task import DisturbanceSpec, InitialState
 from afc_mj.tasks import Task
 
 DURATION = 1.0  # s per comparison run: the three-link arm's differences have plateaued by then
@@ -120,8 +120,11 @@ def _assert_metrics_agree(ref, got) -> None:
     assert list(m1) == list(m2)
     for key, v in m1.items():
         w = m2[key]
+        # max_violation sits at rounding level on the fixed circle (1e-15 m, so no relative
+        # agreement): it follows q, and is held to HOLONOMIC_ATOL["violation"] like the array.
+        abs_tol = HOLONOMIC_ATOL["violation"] if key == "max_violation" else 1e-300
         if isinstance(v, float):
-            assert (math.isnan(v) and math.isnan(w)) or math.isclose(v, w, rel_tol=1e-6, abs_tol=1e-300), key
+            assert (math.isnan(v) and math.isnan(w)) or math.isclose(v, w, rel_tol=1e-6, abs_tol=abs_tol), key
         else:
             assert v == w, key
 
@@ -275,20 +278,28 @@ def _assert_same_failure(ref, got, holonomic: bool):
 
 def test_mujoco_warning_mid_run_truncates_like_the_reference():
     """A huge disturbance from t = 0.1 s: MuJoCo rejects the acceleration, both loops stop at
-    the same row and record NaN lambda and readings for it."""
+    the same row and record NaN lambda and readings for it.
+
+    The contract is the same row and cause in both loops, not the row itself: which step of the
+    1e300 N m half-period MuJoCo first warns at is the engine's business (step 101 under MuJoCo
+    4.0.1, 186 under 4.1.0). It cannot be before the disturbance starts (row 101, t = 0.1 s) nor
+    after that half-period ends (row 200)."""
     pspec, tspec, cspec = _specs("case2")
     tspec = dataclasses.replace(tspec, disturbance=DisturbanceSpec(high=(0.5, 0.25), low=(1e300, 0.0),
                                                                    period=0.2))
     ref, got = _pair(pspec, tspec, cspec)
     _assert_same_failure(ref, got, holonomic=True)
-    assert got[1].cause == "mujoco_warning" and got[0].metadata["steps"] == 101
+    assert got[1].cause == "mujoco_warning" and 101 <= got[0].metadata["steps"] <= 200
     assert np.isnan(got[0]["lambda"][-1]).all() and np.isfinite(got[0]["lambda"][:-1]).all()
 
 
 def test_mujoco_warning_at_the_first_step_on_the_wheel():
+    """An initial spin of 1e11 rad/s is above MuJoCo's mjMAXVAL (1e10), which mj_step checks
+    before it integrates: the first row faults on any MuJoCo version. (A 1e300 disturbance
+    faulted at row 1 under MuJoCo 4.0.1 and only at row 303 under 4.1.0, so it cannot pin
+    the first-row case.)"""
     pspec, tspec, cspec = _specs("case7_fuzzy")
-    tspec = dataclasses.replace(tspec, disturbance=DisturbanceSpec(high=(1e300, 0.0, 0.0, 0.0),
-                                                                   low=(0.0,) * 4, period=0.2))
+    tspec = dataclasses.replace(tspec, initial=InitialState(q=None, qd=(1e11, 0.0)))
     ref, got = _pair(pspec, tspec, cspec)
     _assert_same_failure(ref, got, holonomic=False)
     assert got[0].metadata["steps"] == 1 and "slip" not in got[0].arrays  # nothing measured yet

@@ -9,6 +9,8 @@ target before every MuJoCo step; the task's initial free coordinates are complet
 
 from __future__ import annotations
 
+import warnings
+
 import mujoco
 import numpy as np
 
@@ -17,7 +19,7 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..tasks import Task
 from .geometry import GeometryError, efc_jacobian, holonomic_L
-from .mjplant import MjPlant, _id
+from .mjplant import MjPlant, PlantWarning, _id
 
 _EQ_ROWS = {
     int(mujoco.mjtEq.mjEQ_CONNECT): 3,
@@ -32,6 +34,48 @@ MANIFOLD_TOL = 1e-6  # max |residual| of the initial state (m or rad), and of J 
 # of the bundled three-link arm stay above 0.65 max |J|; its PD run with Case 2's gains, which
 # flips branch through J2 = 0, dips to 3e-6 and spends 0.3 s below 0.05.
 PARTITION_COND_MAX = 20.0
+# MuJoCo sizes a row's regularizer from its inverse weight at qpos0 (efc_diagA) unless the
+# diagexact flag asks for the exact one. Below DEGENERATE_WEIGHT times the exact weight
+# J M^-1 J^T at the keyframe, the regularizer sits at MuJoCo's floor and the Newton and CG
+# solvers may stop at their warm start: the reported lambda is then wrong (Example 1's arm,
+# straight at qpos0, reported +-2.3 % at rest), although the motion is right.
+DEGENERATE_WEIGHT = 1e-6
+
+
+def constraint_warnings(model: mujoco.MjModel, data: mujoco.MjData, rows: np.ndarray,
+                        control_dt: float) -> list[str]:
+    """What makes equality rows ``rows`` report a wrong force or drift (``data`` after
+    ``mj_forward`` at the keyframe): an inverse weight at ``qpos0`` far below the exact one
+    (:data:`DEGENERATE_WEIGHT`), or an equality softer than rigid at the control period
+    (time constant ``solref[0]`` above ``control_dt`` s, or impedance ``solimp[1]`` below
+    0.99). One sentence per problem, each with its fix."""
+    out = []
+    exact_diag = model.opt.solver == mujoco.mjtSolver.mjSOL_PGS or (
+        model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_DIAGEXACT))
+    if not exact_diag and len(rows):
+        J = efc_jacobian(model, data, rows)
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, M)
+        weight = np.einsum("ij,ji->i", J, np.linalg.solve(M, J.T))  # diag(J M^-1 J^T)
+        approx = data.efc_diagA[rows]
+        bad = approx < DEGENERATE_WEIGHT * weight
+        for r in np.asarray(rows)[bad]:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, int(data.efc_id[r]))
+            k = list(rows).index(r)
+            out.append(f"equality {name!r}: MuJoCo's inverse weight of its row at qpos0 is "
+                       f"{approx[k]:.3g}, against {weight[k]:.3g} at the keyframe (the Jacobian "
+                       "vanishes at qpos0), so the reported lambda can be off by percents; use "
+                       "<option solver=\"PGS\"> or <flag diagexact=\"enable\"/>, or a qpos0 "
+                       "(joint ref) away from that pose")
+    for e in sorted(set(int(i) for i in data.efc_id[rows])):
+        timeconst, dmax = float(model.eq_solref[e, 0]), float(model.eq_solimp[e, 1])
+        if timeconst > control_dt or dmax < 0.99:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e)
+            out.append(f"equality {name!r} is soft at the control period (solref[0] = "
+                       f"{timeconst:g} s against control_dt = {control_dt:g} s, solimp[1] = "
+                       f"{dmax:g}): the constraint will drift; set solref[0] <= the timestep "
+                       "(integrator=\"discrete\", refsafe disabled) and solimp[1] >= 0.99")
+    return out
 
 
 class HolonomicReadings:
@@ -242,6 +286,10 @@ class HolonomicPlant(HolonomicReadings, MjPlant):
         fault = self._refresh_geometry(0.0)
         if fault is not None:
             raise self._fail("plant.free", f"{fault.detail} at the keyframe")
+        mujoco.mj_forward(self.model, self.data)
+        for problem in constraint_warnings(self.model, self.data, self._rows, self.control_dt):
+            warnings.warn(PlantWarning(f"{self.spec.source}: plant.constraint.equalities: "
+                                       f"{problem}"), stacklevel=2)
 
     def _after_reset(self) -> None:
         self._find_rows()

@@ -27,6 +27,12 @@ _BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mj
                  int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
 
 
+class PlantWarning(UserWarning):
+    """A plant that runs, but whose readings may not be what they seem (``docs/plants.md``,
+    "Warnings"). ``str(w)`` is one line, ``"<file>: <field>: <problem and the fix>"``; the
+    command line prints it as ``afc-mj: warning: ...``."""
+
+
 def _id(spec: PlantSpec, model, obj, name: str, field: str, kind: str) -> int:
     i = mujoco.mj_name2id(model, obj, name)
     if i < 0:

@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -21,6 +22,7 @@ from pathlib import Path
 from .. import realism
 from ..control.build import build_controller
 from ..physics.build import build_plant
+from ..physics.mjplant import PlantWarning
 from ..specs.controller import ControllerSpec
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec, check_against_plant
@@ -85,11 +87,22 @@ def simulate(run: RunSpec, *, duration: float | None = None,
 
 def preflight(runs: Sequence[RunSpec], duration: float | None, engine: str) -> None:
     """Every check that needs no simulation, for every run, before anything is written:
-    sizes, the specs against each other and against the model, the controller's build."""
+    sizes, the specs against each other and against the model, the controller's build.
+    The plants' warnings (:class:`afc_mj.physics.mjplant.PlantWarning`) are printed on stderr,
+    each once, as ``afc-mj: warning: <file>: <field>: <problem>``; the runs do not repeat them."""
+    shown: set[str] = set()
     for r in runs:
         check_size(r, duration)
         check_against_plant(r.task, r.plant)
-        plant = build_plant(r.plant)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PlantWarning)
+            plant = build_plant(r.plant)
+        for w in caught:
+            if issubclass(w.category, PlantWarning) and str(w.message) not in shown:
+                shown.add(str(w.message))
+                print(f"afc-mj: warning: {w.message}", file=sys.stderr, flush=True)
+            elif not issubclass(w.category, PlantWarning):
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
         plant.reset(Task(r.task))
         controller = build_controller(plant, r.task, r.controller, engine=engine)
         if realism.needed(r.task):
@@ -101,7 +114,9 @@ def _one(args) -> tuple[str, Recording, float]:
     run, duration, engine = args
     t0 = time.perf_counter()
     try:
-        rec = simulate(run, duration=duration, engine=engine)
+        with warnings.catch_warnings():  # preflight has shown the plant's warnings once
+            warnings.simplefilter("ignore", PlantWarning)
+            rec = simulate(run, duration=duration, engine=engine)
     except loop.RunFailed as err:
         rec = err.recording
     return run.case, rec, time.perf_counter() - t0
