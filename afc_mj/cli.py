@@ -17,11 +17,10 @@ import sys
 import traceback
 from pathlib import Path
 
-import mujoco
-
 from . import __version__, paper, render
-from .cli_args import positive_int, positive_seconds
+from .cli_args import out_path, positive_int, positive_seconds
 from .control.build import ENGINES
+from .files import quiet_mujoco
 from .physics.mjcf import bundled_plants
 from .report.page import write_report
 from .run import commands
@@ -56,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", default=None,
                      help=f"with --plant: {', '.join(LAWS)}, all, or a .toml file with a "
                           "[controller] table (default: fuzzy)")
-    run.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    run.add_argument("--out", type=out_path, default=Path("results"),
+                     help="output folder (default: results)")
     run.add_argument("--duration", type=positive_seconds, default=None,
                      help="simulated seconds per run (default: the task's, 20 in the paper)")
     run.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -107,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     """Exit status: 0 done; 1 a run failed (a plant fault; the others completed, see
     ``run.json``) or a worker died; 2 bad input (one line naming the file and field);
     130 / 143 interrupted by SIGINT / SIGTERM (rerun the same command to finish)."""
+    quiet_mujoco()  # no MUJOCO_LOG.TXT in the working folder, from any command
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "list":
@@ -124,9 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--task and --controller go with --plant (the paper's experiments fix both)")
     manifest = None
     debug = getattr(args, "debug", False)
-    # MuJoCo's default warning handler prints and appends to MUJOCO_LOG.TXT in the current
-    # folder; the plants read MuJoCo's warning counters instead (a fault names the warning).
-    mujoco.set_mju_user_warning(lambda msg: None)
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         if args.plant is None and args.name != "paper" and args.name not in paper.EXAMPLES:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 
 def positive_int(text: str) -> int:
@@ -31,3 +32,12 @@ def positive_float(text: str, what: str = "a positive number") -> float:
 def positive_seconds(text: str) -> float:
     """A finite number of seconds > 0 (``--duration``)."""
     return positive_float(text, "a positive number of seconds")
+
+
+def out_path(text: str) -> Path:
+    """An output folder or file (``--out``): any non-empty path (``--out ""`` would be the
+    working folder, which afc-mj never writes into unasked)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a folder (e.g. --out results), or "
+                                         "for render an .mp4 file")
+    return Path(text)

@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib
+import json
 import math
 import os
 import subprocess
@@ -51,7 +52,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .cli_args import positive_float
+from .cli_args import out_path, positive_float
+from .files import TEMP_INFIX, quiet_mujoco
 from .physics.build import build_plant
 from .physics.geometry import efc_jacobian
 from .run.recording import Recording
@@ -254,6 +256,7 @@ class Painter:
                  shadows: bool = False):
         if width < 2 or height < 2 or width % 2 or height % 2:
             raise RenderError(f"frame size must be even and at least 2 x 2 pixels, got {width} x {height}")
+        quiet_mujoco()
         self.plant = build_plant(spec, model=model, check=False)
         m = self.model = self.plant.model
         self.kind = spec.kind
@@ -556,12 +559,24 @@ def render_recording(rec: Recording, out: str | Path, *, fps: float = 30.0, widt
 
     Raises :class:`RenderError` (no GL backend, no ``[video]`` extra, a bad camera or size).
     """
+    quiet_mujoco()
     imageio = _imageio()
     out = Path(out)
     if out.suffix.lower() != ".mp4":
         raise RenderError(f"--out: the video must be an .mp4 file, got {out}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial.mp4")
+    if out.is_dir():
+        raise RenderError(f"{out}: --out: is a folder; expected an .mp4 file")
+    check_renderable(rec, out, camera=camera)
+    for parent in out.parents:  # nothing is made for a video that cannot be written
+        if parent.exists():
+            if not parent.is_dir():
+                raise RenderError(f"{out}: --out: lies under the file {parent}")
+            break
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RenderError(f"{out}: --out: cannot create its folder ({err.strerror or err})") from None
+    tmp = out.with_name(f".{out.name}{TEMP_INFIX}{os.getpid()}.mp4")
     try:
         writer = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                     pixelformat="yuv420p", macro_block_size=2, quality=7,
@@ -593,19 +608,66 @@ def render_folder(folder: str | Path, **options) -> list[Path]:
 
 
 def _load(path: Path) -> Recording:
-    if not Path(path).is_file():
+    """Read a recording and check what a video needs; :class:`RenderError` naming the file
+    and what is wrong (a truncated file, metadata that is not an object, a missing or
+    malformed plant spec, arrays of the wrong shape, no rows)."""
+    path = Path(path)
+    if not path.is_file():
         raise RenderError(f"{path}: file not found")
     try:
-        rec = Recording.load(path)
-    except (OSError, ValueError, KeyError) as err:
-        raise RenderError(f"{path}: not a recording: {' '.join(str(err).split())}") from None
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files if k != "metadata"}
+            if "metadata" not in z.files:
+                raise RenderError(f"{path}: not a recording: no 'metadata' entry")
+            metadata = json.loads(str(z["metadata"]))
+    except RenderError:
+        raise
+    except Exception as err:  # noqa: BLE001 (a truncated zip, a pickle, bad JSON, ...)
+        raise RenderError(f"{path}: not a recording (truncated or not an .npz of afc-mj?): "
+                          f"{type(err).__name__}: {' '.join(str(err).split())}"[:300]) from None
+    if not isinstance(metadata, dict):
+        raise RenderError(f"{path}: metadata: expected a JSON object, got {type(metadata).__name__}")
+    rec = Recording(arrays, metadata)
     for need in ("qpos", "t", "q_ref"):
         if need not in rec:
             raise RenderError(f"{path}: the recording has no {need!r} array (made before "
                               "recordings held the full state?)")
-    if "plant" not in rec.metadata or "control_dt" not in rec.metadata:
+    if not isinstance(metadata.get("plant"), dict) or "control_dt" not in metadata:
         raise RenderError(f"{path}: the recording's metadata has no plant spec")
+    try:
+        dt = float(metadata["control_dt"])
+    except (TypeError, ValueError):
+        dt = float("nan")
+    if not (math.isfinite(dt) and dt > 0):
+        raise RenderError(f"{path}: metadata.control_dt: expected a positive number of seconds, "
+                          f"got {metadata['control_dt']!r}")
+    try:
+        plant_spec_from_json(metadata["plant"])
+    except (KeyError, TypeError, ValueError, AttributeError, SpecError) as err:
+        what = f"missing field {err.args[0]!r}" if isinstance(err, KeyError) else " ".join(str(err).split())
+        raise RenderError(f"{path}: metadata.plant: not a plant spec ({what})") from None
+    t, qpos, q_ref = rec["t"], rec["qpos"], rec["q_ref"]
+    if t.ndim != 1 or len(t) == 0:
+        raise RenderError(f"{path}: t: the recording has no rows (shape {t.shape})")
+    for name, a in (("qpos", qpos), ("q_ref", q_ref)):
+        if a.ndim != 2 or len(a) != len(t):
+            raise RenderError(f"{path}: {name}: expected shape ({len(t)}, ...) (one row per t), "
+                              f"got {a.shape}")
     return rec
+
+
+def check_renderable(rec: Recording, path: Path | str, *, camera: str | None = None) -> None:
+    """What :func:`render_recording` checks before it writes anything: the model compiles,
+    ``qpos`` has its width, the camera exists, headless OpenGL works."""
+    model = recording_model(rec)
+    nq = rec["qpos"].shape[1]
+    if nq != model.nq:
+        raise RenderError(f"{path}: qpos: expected {model.nq} columns (the model's nq), got {nq}")
+    if camera is not None and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise RenderError(f"--camera: the model has no camera named {camera!r} (it has: "
+                          f"{', '.join(names) or 'none; omit --camera for the free camera'})")
+    gl_backend()
 
 
 # --------------------------------------------------------------------------- command line
@@ -626,7 +688,7 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("render", help="replay a recording (.npz) as a video (.mp4), headless",
                               description=__doc__.split("\n\n")[0] + " (needs the [video] extra)")
     p.add_argument("recording", type=Path, help="a recording (.npz) written by afc-mj run")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=out_path, default=None,
                    help="the video (.mp4; default: the recording's path with .mp4)")
     p.add_argument("--fps", type=positive_float, default=30.0,
                    help="frames per simulated second (default: 30; real time)")

@@ -1098,7 +1098,7 @@ def test_rerun_removes_temporary_files_of_a_killed_save(tmp_path, capsys):
     argv = ["run", "example1", "--out", str(out), *QUICK]
     assert call(argv, capsys).code == 0
     (out / "example1" / "case1.npz").unlink()
-    (out / "example1" / ".case1.npz.k1ll3d.tmp").write_bytes(b"PK\x03\x04half")
+    (out / "example1" / ".case1.npz.afc-mj-k1ll3d.tmp").write_bytes(b"PK\x03\x04half")
     assert call(argv, capsys).code == 0
     check_files(out)
 

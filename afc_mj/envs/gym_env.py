@@ -60,6 +60,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..files import quiet_mujoco
 from ..physics.build import build_plant
 from ..protocols import Observation
 from ..specs.plant import PlantSpec
@@ -102,6 +103,7 @@ class ConstrainedEnv(gym.Env):
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        quiet_mujoco()  # MuJoCo's warnings end an episode (info["fault"]), not in MUJOCO_LOG.TXT
         check_against_plant(task_spec, plant_spec)
         self.plant_spec, self.task_spec = plant_spec, task_spec
         self.plant = build_plant(plant_spec)

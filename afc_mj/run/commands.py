@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import paper
 from ..control.build import available_laws
-from ..files import is_path
+from ..files import is_path, quiet_mujoco
 from ..physics.mjcf import bundled_plants, resolve_plant_file
 from ..report.metrics import run_metrics, write_table
 from ..specs.controller import LAWS, ControllerSpec
@@ -36,12 +36,14 @@ PAPER = tuple(paper.EXAMPLES)
 
 def bundled_plant(name: str) -> PlantSpec:
     """The spec of a bundled plant (``arm_circle``, ``wheel``, ``three_link_arm``, ``diff_drive``)."""
+    quiet_mujoco()  # the Python API's way in: no MUJOCO_LOG.TXT in the working folder
     return load_plant(resolve_plant_file(name))
 
 
 def case_run(name: str, *, task: TaskSpec | None = None,
              controller: ControllerSpec | None = None) -> RunSpec:
     """The paper's case ``name`` as a run, optionally with another task or controller."""
+    quiet_mujoco()
     c = paper.case(name)
     return RunSpec(bundled_plant(c.plant), task or c.task, controller or c.controller,
                    c.example, c.name)
@@ -56,6 +58,7 @@ def simulate_case(name: str, *, duration: float | None = None, task: TaskSpec | 
 
 def paper_runs(example: str) -> list[RunSpec]:
     """The paper's cases of ``example`` as runs on the bundled plants."""
+    quiet_mujoco()
     plants: dict[str, PlantSpec] = {}
     runs = []
     for c in paper.cases(example):
@@ -150,6 +153,7 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
     plant supports), or a TOML file with a ``[controller]`` table. A law name takes its
     gains from the plant file's ``[controller]`` (or the paper's case).
     """
+    quiet_mujoco()  # the Python API's way in: no MUJOCO_LOG.TXT in the working folder
     f = load_file(resolve_plant_file(plant))
     if f.plant is None:
         raise SpecError(f"{f.path}: plant: the file has no [plant] table")

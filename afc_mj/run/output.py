@@ -16,6 +16,16 @@ Policy for ``--out DIR`` (documented in README.md, "Output folder"):
 * A non-empty folder without a manifest holds something else: refused unless
   ``--overwrite`` (files afc-mj did not write are then left alone).
 * Tables and figures are rewritten from all the runs of the command at its end.
+* One command at a time writes to a folder: an OS lock (``DIR/.afc-mj.lock``,
+  :class:`afc_mj.files.FolderLock`) is held from the manifest's first read to the command's
+  end; a second command on the same folder stops at once with one line naming the first's
+  pid. ``afc-mj study`` and ``afc-mj evaluate`` take the same lock.
+* A recording is reused only if its file still is the one the manifest recorded (its
+  SHA-256, ``sha256``), so a file replaced by hand is run again.
+* A manifest that does not validate (an entry that is not an object, a missing hash) is
+  one line naming the field; ``--overwrite`` rebuilds it (every run is then run again).
+* Temporary files a killed command left (``.<name>.afc-mj-<random>.tmp``) are removed when
+  the next command begins; other hidden or ``.tmp`` files are left alone.
 """
 
 from __future__ import annotations
@@ -33,7 +43,7 @@ import mujoco
 import numpy as np
 
 from .. import __version__
-from ..files import write_text
+from ..files import FolderLock, FolderLocked, remove_stale_temps, write_text
 from ..specs.errors import SpecError
 from .recording import Recording, spec_json
 
@@ -59,21 +69,34 @@ def _now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
-def check_folder(out: Path) -> None:
-    """Raise :class:`SpecError` unless ``out`` is (or can be made) a writable folder."""
+def check_folder(out: Path, *, create: bool = False) -> None:
+    """Raise :class:`SpecError` unless ``out`` is a writable folder, or could be made one.
+
+    A folder that does not exist is not made unless ``create``: a command checks every input
+    first and makes ``out`` only when it begins to write. An existing folder is probed (a
+    file written and removed in it)."""
+    if not str(out).strip():
+        raise SpecError(f"{str(out)!r}: --out: an empty folder name; give a folder")
     try:
-        _check_folder(out)
+        _check_folder(Path(out), create)
     except OSError as err:  # a name too long, a broken mount, ...
         raise SpecError(f"{out}: --out: unusable path ({err.strerror or err})") from None
 
 
-def _check_folder(out: Path) -> None:
+def _check_folder(out: Path, create: bool) -> None:
+    nearest = None
     for parent in [out, *out.parents]:
         if parent.exists() and not parent.is_dir():
             what = "is a file" if parent == out else f"lies under the file {parent}"
             raise SpecError(f"{out}: --out: {what}; expected a folder")
         if parent.exists():
+            nearest = parent
             break
+    if not create and nearest != out:  # made only when the command begins to write
+        if nearest is not None and not os.access(nearest, os.W_OK | os.X_OK):
+            raise SpecError(f"{out}: --out: cannot create the folder (its parent {nearest} is "
+                            "not writable)")
+        return
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -86,37 +109,108 @@ def _check_folder(out: Path) -> None:
         raise SpecError(f"{out}: --out: the folder is not writable ({err.strerror})") from None
 
 
+def lock_folder(out: Path, what: str) -> FolderLock:
+    """Make ``out`` and take its lock (:class:`afc_mj.files.FolderLock`), or raise
+    :class:`SpecError` naming the process that holds it."""
+    check_folder(out, create=True)
+    try:
+        return FolderLock(out).acquire(what)
+    except FolderLocked as err:
+        raise SpecError(str(err)) from None
+    except OSError as err:
+        raise SpecError(f"{out}: --out: cannot lock the folder ({err.strerror or err})") from None
+
+
+_STATUSES = ("complete", "flagged", "failed")
+
+
+def manifest_errors(data: Any) -> list[str]:
+    """The fields of a manifest document that do not validate (``runs.<key>.<field>``)."""
+    if not isinstance(data, dict):
+        return [f"(top level): expected an object, got {type(data).__name__}"]
+    if data.get("schema") != SCHEMA:
+        return [f"schema: expected {SCHEMA!r}, got {data.get('schema')!r}"]
+    runs = data.get("runs")
+    if not isinstance(runs, dict):
+        return [f"runs: expected an object, got {type(runs).__name__}"]
+    errs = []
+    for key, e in runs.items():
+        where = f"runs.{key}"
+        if not isinstance(e, dict):
+            errs.append(f"{where}: expected an object, got {json.dumps(e)[:40]}")
+        elif not isinstance(e.get("hash"), str):
+            errs.append(f"{where}.hash: expected a string, got {json.dumps(e.get('hash'))[:40]}")
+        elif e.get("status") not in _STATUSES:
+            errs.append(f"{where}.status: expected one of {', '.join(_STATUSES)}, got "
+                        f"{json.dumps(e.get('status'))[:40]}")
+        elif not isinstance(e.get("sha256"), (str, type(None))):
+            errs.append(f"{where}.sha256: expected a string, got {json.dumps(e.get('sha256'))[:40]}")
+    return errs
+
+
+def file_sha256(path: Path) -> str | None:
+    """SHA-256 of a file's bytes (None when it cannot be read)."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
 class Manifest:
     """``DIR/run.json``: what the folder holds (module docstring)."""
 
     def __init__(self, out: Path, *, overwrite: bool, command: list[str]):
-        self.out, self.overwrite = out, overwrite
-        self.path = out / MANIFEST
-        check_folder(out)
+        self.out, self.overwrite = Path(out), overwrite
+        self.path = self.out / MANIFEST
+        check_folder(self.out)
+        self._read()  # every refusal before the folder is touched
+        self.lock = lock_folder(self.out, " ".join(command) or "afc-mj run")
+        try:
+            self._read()  # again under the lock: another command may have written meanwhile
+        except BaseException:
+            self.close()
+            raise
+        self.command = command
+
+    def _read(self) -> None:
+        out, overwrite = self.out, self.overwrite
         self.data: dict[str, Any] = {"schema": SCHEMA, "runs": {}}
         if self.path.exists():
             try:
-                self.data = json.loads(self.path.read_text())
-                if self.data.get("schema") != SCHEMA or not isinstance(self.data.get("runs"), dict):
-                    raise ValueError("not an afc-mj manifest")
+                data = json.loads(self.path.read_text())
             except (OSError, ValueError) as err:
                 if not overwrite:
-                    raise SpecError(f"{self.path}: manifest: cannot be read ({err}); use "
-                                    "--overwrite or another --out folder") from None
-                self.data = {"schema": SCHEMA, "runs": {}}
-        else:
+                    raise SpecError(f"{self.path}: manifest: cannot be read ({' '.join(str(err).split())}); "
+                                    "use --overwrite (rebuilds it) or another --out folder") from None
+                data = None
+            errs = manifest_errors(data) if data is not None else []
+            if errs and not overwrite:
+                more = f" (and {len(errs) - 1} more)" if len(errs) > 1 else ""
+                raise SpecError(f"{self.path}: manifest: {errs[0]}{more}: not an afc-mj manifest "
+                                "(edited by hand?); use --overwrite (rebuilds it: every run is run "
+                                "again) or another --out folder")
+            if data is not None and not errs:
+                self.data = data
+        elif out.is_dir():
             foreign = [p.name for p in out.iterdir() if not p.name.startswith(".")]
             if foreign and not overwrite:
                 raise SpecError(f"{out}: --out: the folder holds files afc-mj did not write "
                                 f"({', '.join(sorted(foreign)[:3])}{', ...' if len(foreign) > 3 else ''});"
                                 " use --overwrite or another folder")
-        self.command = command
+
+    def close(self) -> None:
+        """Release the folder's lock (also when the process ends)."""
+        self.lock.release()
 
     def begin(self) -> None:
         """Mark the folder as running this command (after every check passed) and remove
-        temporary files a killed earlier run left (``.<name>.<random>.tmp``, afc-mj's own)."""
-        for tmp in self.out.rglob(".*.tmp"):
-            tmp.unlink(missing_ok=True)
+        temporary files a killed earlier run left (``.<name>.afc-mj-<random>.tmp``, afc-mj's
+        own; a user's ``.notes.tmp`` stays)."""
+        remove_stale_temps(self.out)
         self.data.update({
             "status": "running", "reason": None, "command": self.command, "started": _now(),
             "ended": None, "afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
@@ -129,11 +223,15 @@ class Manifest:
         write_text(self.path, json.dumps(self.data, indent=1, sort_keys=True) + "\n")
 
     def plan(self, keys_hashes: list[tuple[str, str]]) -> set[str]:
-        """The keys whose recordings can be reused; raise on runs with other specs."""
+        """The keys whose recordings can be reused; raise on runs with other specs.
+
+        A recording is reused when the manifest lists it as complete (or flagged) with the
+        same hash and the file's SHA-256 is the one recorded when it was written."""
         runs = self.data["runs"]
         clash = [k for k, h in keys_hashes if k in runs and runs[k].get("hash") != h]
         if clash and not self.overwrite:
             more = f" and {len(clash) - 1} more" if len(clash) > 1 else ""
+            self.close()
             raise SpecError(f"{self.out}: --out: {clash[0]}{more} made with other specs (another "
                             "duration, gain, task or engine); use --overwrite to replace, or "
                             "another folder")
@@ -141,23 +239,27 @@ class Manifest:
         for k, h in keys_hashes:
             e = runs.get(k)
             if e and e.get("hash") == h and e.get("status") in ("complete", "flagged") \
+                    and e.get("sha256") and file_sha256(self.out / k) == e["sha256"] \
                     and _loads(self.out / k):
                 reuse.add(k)
         return reuse
 
     def record(self, key: str, run_hash_: str, rec: Recording | None, *, status: str,
                fault: dict | None = None, flags: list | None = None) -> None:
+        """Enter a run whose recording ``DIR/<key>`` is saved (its SHA-256 is kept)."""
         self.data["runs"][key] = {"hash": run_hash_, "status": status, "fault": fault,
-                                  "flags": flags or [],
+                                  "flags": flags or [], "sha256": file_sha256(self.out / key),
                                   "steps": None if rec is None else rec.metadata.get("steps"),
                                   "finished": _now()}
         self.save()
 
     def finish(self, status: str, reason: str | None = None) -> None:
         if self.data.get("status") != "running":  # refused before begin(): leave it as it was
+            self.close()
             return
         self.data.update(status=status, reason=reason, ended=_now())
         self.save()
+        self.close()
 
 
 def _loads(path: Path) -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..files import is_plain_name
+
 
 class SpecError(ValueError):
     """A spec (plant, task, controller) or the model behind it is invalid.
@@ -14,17 +16,16 @@ def spec_error(source: str, field: str, problem: str) -> SpecError:
     return SpecError(f"{source}: {field}: {problem}")
 
 
-# A name becomes a file or folder name: letters, digits, "_", "-", "." (not first), at most 64.
-_PLAIN = __import__("re").compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 # Names afc-mj itself uses inside an output folder, and the experiments' folders.
 RESERVED = {"run.json", "metrics", "figures", "index.html", "report.md", "example1", "example2",
             "paper"}
 
 
 def check_name(source: str, field: str, name, *, reserved: bool = True) -> None:
-    """Raise unless ``name`` is a plain name usable as a file or folder name (and, with
-    ``reserved``, none of afc-mj's own names)."""
-    if not isinstance(name, str) or not _PLAIN.fullmatch(name):
+    """Raise unless ``name`` is a plain name usable as a file or folder name
+    (:func:`afc_mj.files.is_plain_name`: letters, digits, "_", "-", "." not first, at most
+    64) and, with ``reserved``, none of afc-mj's own names."""
+    if not is_plain_name(name):
         raise spec_error(source, field, "must be a plain name (letters, digits, '_', '-', '.', "
                          f"at most 64, no path), got {name!r}")
     if reserved and name in RESERVED:

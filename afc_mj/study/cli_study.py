@@ -14,7 +14,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from ..cli_args import positive_int, positive_seconds
+from ..cli_args import out_path, positive_int, positive_seconds
 from ..files import is_path
 from ..specs.errors import SpecError
 
@@ -50,7 +50,7 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
                     "command resumes.")
     p.add_argument("study", help="a study file (.toml) or a bundled study's name "
                                  f"({', '.join(bundled_studies()) or 'none'})")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", type=out_path, required=True, help="output folder")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="local processes (default: one per CPU); with --scheduler local, Dask workers")
     p.add_argument("--scheduler", default=None,

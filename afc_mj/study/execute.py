@@ -4,12 +4,16 @@ write each chunk as it finishes, then the table, the summary and the figures."""
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from ..files import quiet_mujoco
 from ..physics.build import build_plant
 from ..run import loop
 from ..run.runs import simulate
@@ -33,18 +37,41 @@ class StudyResult:
     seconds: float
 
 
-def preflight(study: Study, runs: Sequence[StudyRun]) -> None:
+# Limits checked before a study expands or runs (each refusal gives the estimate): runs in
+# one study (each expanded run holds its specs in memory, a few kB), and bytes of the
+# decimated arrays ``record = [...]`` writes (also refused above the disk's free space).
+MAX_STUDY_RUNS = 1_000_000
+MAX_RECORD_BYTES = 20 * 1024**3
+
+
+def check_study_size(study: Study) -> None:
+    """Refuse a study of more than :data:`MAX_STUDY_RUNS` runs before it is expanded."""
+    if study.size > MAX_STUDY_RUNS:
+        grid = " x ".join(str(len(a.values)) for a in study.axes) or "no grid"
+        raise study.err("grid", f"the study has {study.size:.3g} runs ({len(study.controllers)} "
+                        f"controller(s) x grid {grid} x {study.samples} sample(s)); the limit is "
+                        f"{MAX_STUDY_RUNS:,} (expanding it alone would need about "
+                        f"{study.size * 4e3 / 1024**3:.3g} GiB of memory): split the study or "
+                        "use fewer values")
+
+
+def preflight(study: Study, runs: Sequence[StudyRun], duration: float | None = None) -> dict[str, int]:
     """Check every group before anything runs: the specs fit, the plant builds, the
-    controller builds, and the arrays to record exist (a 2-step run per controller)."""
+    controller builds, each run's recording fits in memory
+    (:func:`afc_mj.run.output.check_size`), and the arrays to record exist (a 2-step run per
+    controller). Returns the columns per row of each recorded array (``record``)."""
     from ..control.build import build_controller
+    from ..run.output import check_size
 
     seen_groups, seen_ctrl = set(), set()
+    widths: dict[str, int] = {}
     for r in runs:
         if r.group in seen_groups:
             continue
         seen_groups.add(r.group)
         spec = r.spec
         try:
+            check_size(spec, duration)
             check_against_plant(spec.task, spec.plant)
             plant = build_plant(spec.plant)
             build_controller(plant, spec.task, spec.controller, engine="reference")
@@ -59,10 +86,38 @@ def preflight(study: Study, runs: Sequence[StudyRun]) -> None:
                     raise study.err("study.record", f"no array {missing[0]!r} in the recordings of "
                                     f"{r.controller} on plant {spec.plant.name!r} (arrays: "
                                     f"{', '.join(sorted(rec.arrays))})")
+                for n in study.record:
+                    a = np.asarray(rec[n])
+                    widths[n] = max(widths.get(n, 1), int(np.prod(a.shape[1:], dtype=np.int64)))
         except SpecError as err:
             if str(err).startswith(f"{study.path}:"):
                 raise
             raise SpecError(f"{study.path}: run {r.index} ({r.group}): {err}") from None
+    return widths
+
+
+def check_record_size(study: Study, runs: Sequence[StudyRun], widths: dict[str, int],
+                      duration: float | None, out: Path) -> None:
+    """Refuse a study whose recordings (``record``) would exceed :data:`MAX_RECORD_BYTES` or
+    the free space of the disk under ``out``, with the estimate."""
+    if not study.record or not runs:
+        return
+    per_row = 8 * (1 + sum(widths.get(n, 1) for n in study.record))
+    rows = sum(((duration or r.spec.task.duration) / r.spec.plant.control_dt) / study.record_every + 1
+               for r in runs)
+    need = rows * per_row
+    where = f"{study.path}: study.record"
+    if need > MAX_RECORD_BYTES:
+        raise SpecError(f"{where}: the recordings of {len(runs)} runs would take about "
+                        f"{need / 1024**3:.3g} GiB ({per_row} B per row); the limit is "
+                        f"{MAX_RECORD_BYTES / 1024**3:g} GiB: record fewer arrays, raise "
+                        "record_every, or shorten the runs")
+    folder = next((p for p in [out, *out.parents] if p.exists()), None)
+    if folder is not None:
+        free = shutil.disk_usage(folder).free
+        if need > free:
+            raise SpecError(f"{where}: the recordings would take about {need / 1024**3:.3g} GiB; "
+                            f"{folder} has {free / 1024**3:.3g} GiB free")
 
 
 class Progress:
@@ -141,23 +196,30 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
     workers, chunks or scheduler. Runs already in the folder are not run again.
     """
     t0 = time.perf_counter()
+    quiet_mujoco()
     if not isinstance(study, Study):
         study = load_study(study)
     if quick:
         limit = study.quick_limit if limit is None else limit
         duration = study.quick_duration if duration is None else duration
+    check_study_size(study)
     runs = select(expand(study, duration=duration), limit)
     duration = study.duration if duration is None else duration
     workers = workers or os.cpu_count() or 1
+    # every check before the first write: the folder, the specs, the sizes
     store = Store(Path(out), study, overwrite=overwrite, command=command)
+    done = set() if overwrite else store.done()
+    todo = [r for r in runs if r.run_id not in done]
+    widths = preflight(study, todo, duration)
+    check_record_size(study, todo, widths, duration, Path(out))
+    store.begin()
+    done = store.done()
+    todo = [r for r in runs if r.run_id not in done]
+    reused = len(runs) - len(todo)
     status, reason = "failed", "interrupted before the end"
     executor: Executor | None = None
     prog = None
     try:
-        done = store.done()
-        todo = [r for r in runs if r.run_id not in done]
-        reused = len(runs) - len(todo)
-        preflight(study, todo)
         steps = max((round((duration or r.spec.task.duration) / r.spec.plant.control_dt) for r in todo),
                     default=1)
         size = chunk or study.chunk or auto_chunk(len(todo), workers, batched and batched_available(),

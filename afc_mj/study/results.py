@@ -23,7 +23,6 @@ Floats are written with ``repr`` so a row read back equals the row computed.
 from __future__ import annotations
 
 import csv
-import fcntl
 import hashlib
 import io
 import json
@@ -38,8 +37,8 @@ import mujoco
 import numpy as np
 
 from .. import __version__
-from ..files import atomic_path, write_text
-from ..run.output import check_folder
+from ..files import atomic_path, remove_stale_temps, write_text
+from ..run.output import check_folder, lock_folder
 from ..run.recording import Recording
 from ..specs.errors import SpecError
 from .spec import Study, StudyRun
@@ -50,7 +49,7 @@ RESULTS = "results.csv"
 PARTS = "parts"
 RECORDINGS = "recordings"
 OURS = {MANIFEST, RESULTS, PARTS, RECORDINGS, "study.toml", "summary.csv", "summary.md",
-        "figures", ".study.lock"}
+        "figures"}
 
 
 def fmt(v: Any) -> str:
@@ -114,58 +113,70 @@ class Store:
     """A study's output folder (module docstring): manifest, parts, table, recordings.
 
     Refuses a folder that holds files afc-mj did not write, or another study's results,
-    unless ``overwrite`` (which discards the previous results). One study at a time may write
-    to a folder (a lock held while it runs).
+    unless ``overwrite`` (which discards the previous results). Constructing a store only
+    reads (a refused study creates nothing); :meth:`begin` makes the folder, takes its lock
+    (one command at a time may write to a folder, :func:`afc_mj.run.output.lock_folder`),
+    checks again under it, and writes the manifest.
     """
 
     def __init__(self, out: Path, study: Study, *, overwrite: bool = False, command: Sequence[str] = ()):
         self.out, self.study = Path(out), study
+        self.overwrite, self.command = overwrite, list(command)
+        self.lock = None
         check_folder(self.out)
-        self._lock = open(self.out / ".study.lock", "a")  # noqa: SIM115 (held while the study runs)
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self._lock.close()
-            raise SpecError(f"{self.out}: --out: another afc-mj study is writing to this folder") from None
         self.path = self.out / MANIFEST
         self.parts = self.out / PARTS
+        self._check()
+        self.rows: dict[str, dict[str, str]] = self._read_parts()
+
+    def _check(self) -> None:
+        """Read the manifest and refuse a folder this study may not write to (reads only)."""
+        study, overwrite = self.study, self.overwrite
         self.data: dict[str, Any] = {}
         if self.path.exists():
             try:
                 self.data = json.loads(self.path.read_text())
-                if self.data.get("schema") != SCHEMA:
+                if not isinstance(self.data, dict) or self.data.get("schema") != SCHEMA:
                     raise ValueError("not an afc-mj study manifest")
             except (OSError, ValueError) as err:
                 if not overwrite:
-                    self.close()
-                    raise SpecError(f"{self.path}: manifest: cannot be read ({err}); use --overwrite "
-                                    "or another --out folder") from None
+                    raise SpecError(f"{self.path}: manifest: cannot be read ({' '.join(str(err).split())}); "
+                                    "use --overwrite or another --out folder") from None
                 self.data = {}
             if self.data and self.data.get("name") != study.name and not overwrite:
-                self.close()
                 raise SpecError(f"{self.out}: --out: holds the results of study "
                                 f"{self.data.get('name')!r}, not {study.name!r}; use another folder "
                                 "or --overwrite")
-        else:
+        elif self.out.is_dir():
             foreign = [p.name for p in self.out.iterdir()
                        if p.name not in OURS and not p.name.startswith(".")]
             if foreign and not overwrite:
-                self.close()
                 raise SpecError(f"{self.out}: --out: the folder holds files afc-mj did not write "
                                 f"({', '.join(sorted(foreign)[:3])}{', ...' if len(foreign) > 3 else ''});"
                                 " use --overwrite or another folder")
-        if overwrite:
-            self._discard()
+
+    def begin(self) -> None:
+        """Make the folder, lock it, check it again, and mark the study as running."""
+        study = self.study
+        self.lock = lock_folder(self.out, " ".join(self.command) or f"afc-mj study {study.name}")
+        try:
+            self._check()
+            if self.overwrite:
+                self._discard()
+            self.rows = self._read_parts()
+            remove_stale_temps(self.out)
+        except BaseException:
+            self.close()
+            raise
         self.data.update({
             "schema": SCHEMA, "name": study.name, "description": study.description,
             "study_file": str(study.path), "study_text": study.text, "status": "running",
-            "reason": None, "command": list(command), "started": _now(), "ended": None,
+            "reason": None, "command": self.command, "started": _now(), "ended": None,
             "afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
             "numpy_version": np.__version__, "python": sys.version.split()[0],
             "platform": platform.platform()})
         write_text(self.out / "study.toml", study.text)
         self.save()
-        self.rows: dict[str, dict[str, str]] = self._read_parts()
 
     # ------------------------------------------------------------------ files
 
@@ -193,9 +204,8 @@ class Store:
         write_text(self.path, json.dumps(self.data, indent=1, sort_keys=True) + "\n")
 
     def close(self) -> None:
-        if not self._lock.closed:
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
+        if self.lock is not None:
+            self.lock.release()
 
     # ------------------------------------------------------------------ results
 
@@ -243,6 +253,8 @@ class Store:
         return write_text(self.out / RESULTS, _csv(rows, cols))
 
     def finish(self, status: str, reason: str | None, *, total: int, failed: int) -> None:
+        if self.lock is None or not self.lock.held:  # refused before begin(): nothing written
+            return
         self.data.update(status=status, reason=reason, ended=_now(), runs=total,
                          done=len(self.rows), failed=failed)
         self.save()

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..files import quiet_mujoco
 from ..report.metrics import run_metrics
 from ..run import loop
 from ..run.recording import Recording
@@ -166,6 +167,7 @@ def run_chunk(chunk: Chunk) -> list[dict]:
     A run that stops at a fault gives its metrics up to the fault (status ``failed (...)``);
     one that cannot run at all gives status ``error (...)`` and no metrics.
     """
+    quiet_mujoco()  # a worker (local, forkserver or Dask) writes no MUJOCO_LOG.TXT
     out = _batched(chunk) or [None] * len(chunk.runs)
     return [r if r is not None else _one(rid, run, chunk)
             for r, (rid, run) in zip(out, chunk.runs, strict=True)]

@@ -65,7 +65,7 @@ from typing import Any
 
 import numpy as np
 
-from ..files import is_path
+from ..files import is_path, is_plain_name
 from ..run.recording import spec_json
 from ..run.runs import RunSpec
 from ..specs.controller import AdaptationSpec, ControllerSpec, PartitionSpec, SetsSpec
@@ -531,8 +531,9 @@ def load_study(path: str | Path) -> Study:
     s = _Reader(path, doc["study"], "study", _STUDY_KEYS)
     base = path.parent
     name = s.string("name", path.stem)
-    if "/" in name or "\\" in name or name in (".", ".."):
-        raise s.err("name", f"must be a plain name, got {name!r}")
+    if not is_plain_name(name):
+        raise s.err("name", "must be a plain name (letters, digits, '_', '-', '.' not first, at "
+                    f"most 64), got {name!r}")
     plant_arg = s.string("plant")
     if plant_arg is None:
         raise s.err("plant", "is required: a bundled plant's name or a .toml path")
@@ -733,7 +734,12 @@ def _summary(path: Path, raw, axes) -> SummaryOptions:
         raise r.err("x", f"no axis labelled {x!r}; axes: {', '.join(a.label for a in axes) or 'none'}")
     law = r.string("law", choices=("1/(1+x)",))
     scales = ("linear", "log", "symlog")
-    return SummaryOptions(metrics=r.strings("metrics", ()),
+    metrics = r.strings("metrics", ())
+    for m in metrics:  # a metric names a figure's file (figures/<metric>.png)
+        if not is_plain_name(m):
+            raise r.err("metrics", "each metric is a plain column name of results.csv (letters, "
+                        f"digits, '_', '-', '.' not first), got {m!r}")
+    return SummaryOptions(metrics=metrics,
                           fail_above=tuple((k, float(v)) for k, v in fa.items()), x=x, law=law,
                           xscale=r.string("xscale", "linear", choices=scales),
                           yscale=r.string("yscale", "linear", choices=scales))

@@ -18,12 +18,13 @@ the tables, ``DIR/summary.csv`` the same numbers.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..files import write_text
+from ..files import is_plain_name, write_text
 from .results import _csv, fmt
 from .spec import Study
 
@@ -191,6 +192,13 @@ def _fits(study: Study, gs: list[dict], metrics: list[str]) -> dict:
     return out
 
 
+def _figure_path(folder: Path, metric: str) -> Path:
+    """``folder/<metric>.png``; a column name that is not a plain name (a joint named with a
+    separator, say) has every other character replaced, so no figure lands outside ``folder``."""
+    name = metric if is_plain_name(metric) else "_" + re.sub(r"[^A-Za-z0-9_.-]", "_", metric)[:63]
+    return folder / f"{name}.png"
+
+
 def _figures(study: Study, gs: list[dict], metrics: list[str], folder: Path, fits: dict) -> list[Path]:
     import matplotlib.pyplot as plt
 
@@ -250,7 +258,7 @@ def _lines(study, gs, metrics, folder, fits, ctrls, plt, save):
             ax.set_yscale(study.summary.yscale)
         ax.set_title(f"{study.name}: {m} vs {xa}")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
-        out.append(save(fig, folder / f"{m}.png"))
+        out.append(save(fig, _figure_path(folder, m)))
     return out
 
 
@@ -293,7 +301,7 @@ def _heatmaps(study, gs, metrics, folder, ctrls, plt, save):
         fig.colorbar(im, ax=list(axs[0]), label=("failure rate" if m == "failure_rate"
                                                  else f"{m} (mean)" if study.samples > 1 else m))
         fig.suptitle(f"{study.name}: {m}", y=1.04)
-        out.append(save(fig, folder / f"{m}.png"))
+        out.append(save(fig, _figure_path(folder, m)))
     return out
 
 

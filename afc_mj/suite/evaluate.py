@@ -45,8 +45,9 @@ import mujoco
 import numpy as np
 
 from .. import __version__, realism
-from ..cli_args import positive_int
+from ..cli_args import out_path, positive_int, positive_seconds
 from ..control.build import available_laws, build_controller
+from ..files import quiet_mujoco
 from ..physics.unilateral import build_any
 from ..run import health, loop
 from ..run.recording import spec_json
@@ -91,6 +92,10 @@ class ControllerRef:
 _FACTORIES: dict[str, Callable] = {}
 
 
+class ControllerExit(Exception):
+    """The controller's module called ``sys.exit`` when imported (each run fails with it)."""
+
+
 def _is_path(mod: str) -> bool:
     return mod.endswith(".py") or "/" in mod or "\\" in mod
 
@@ -119,6 +124,8 @@ def load_factory(target: str) -> Callable:
             module = importlib.import_module(mod)
     except SpecError:
         raise
+    except SystemExit as err:  # scored as a failed run of every cell, not an exit of afc-mj
+        raise ControllerExit(f"{mod}: the module called sys.exit({err.code!r}) when imported") from None
     except Exception as err:  # noqa: BLE001 (a user's module may raise anything on import)
         raise SpecError(f"{mod}: CONTROLLER: cannot import it: {_one_line(err)}") from None
     obj = getattr(module, name, None)
@@ -146,7 +153,10 @@ def parse_controller(text: str) -> ControllerRef:
         target = f"{path.resolve()}:{name}"
     else:
         target = text
-    load_factory(target)
+    try:
+        load_factory(target)
+    except ControllerExit:
+        pass  # every run of it fails with cause "exit" (run_job), in the scorecard
     # a factory called like a built-in law must not take that law's column
     return ControllerRef(text, name if name not in LAWS else f"custom:{name}", target, False)
 
@@ -215,18 +225,33 @@ def laws_of(suite: Suite, ref: ControllerRef) -> list[str]:
     return [ref.label, *[b for b in suite.baselines if b != ref.label]]
 
 
+# Refused before any run (with the count): draws of one cell, runs of one evaluation.
+MAX_DRAWS = 10_000
+MAX_RUNS = 1_000_000
+
+
 def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, str], str]]:
     """Every run of the evaluation, and the laws a plant does not supply ((cell, law) -> why).
 
     Checks every cell's specs against its plant (building each plant spec once) before any
     simulation: errors name the suite file and the cell.
     """
+    from ..run.output import check_size
+    from ..run.runs import RunSpec
+
     jobs, unavailable = [], {}
     built: set[str] = set()
+    total = sum(c.draws for c in suite.cells) * len(laws_of(suite, ref))
+    if total > MAX_RUNS:
+        raise SpecError(f"{suite.path}: cells: the evaluation would make {total:.3g} runs (cells x "
+                        f"draws x laws); the limit is {MAX_RUNS:,}: fewer draws, or --cells")
     for k, cell in enumerate(suite.cells):
         try:
+            if cell.draws > MAX_DRAWS:
+                raise SpecError(f"draws: {cell.draws:.3g} draws; the limit is {MAX_DRAWS:,} per cell")
             plant, task, ctrl = base_specs(cell.plant_file)
             t = cell_task(cell, task)
+            check_size(RunSpec(plant, t, ctrl, suite.name, cell.id), None)
             plants = cell_plants(cell, plant)
             check_against_plant(t, plant)
             key = json.dumps(spec_json(plants[0]), sort_keys=True, default=str)
@@ -283,21 +308,59 @@ def _worker_init() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def run_job(job: Job) -> tuple[tuple[int, int, str], dict[str, Any], float]:
-    """Worker: one job's metrics (or ``n/a``, or a failure with its cause)."""
+# Wall-clock seconds one run may take (``--run-timeout``) before it is stopped and scored as
+# a failure with cause ``timeout``: the slowest v1 cell takes a few seconds with the built-in
+# laws and well under a minute with a Python controller on this project's machines.
+RUN_TIMEOUT = 600.0
+
+
+class RunTimeout(Exception):
+    """A run took longer than its time limit (raised by SIGALRM inside the run)."""
+
+
+def _on_alarm(signum, frame):
+    raise RunTimeout()
+
+
+def _failure(cause: str, detail: str) -> dict[str, Any]:
+    return {"status": "failed", "cause": cause, "t_fault": None, "flags": [], "detail": detail,
+            **{m: None for m in ("rms_err", "max_err", "force_err", "effort", "contact_fraction",
+                                 "max_gap")}}
+
+
+def run_job(job: Job, timeout: float | None = RUN_TIMEOUT
+            ) -> tuple[tuple[int, int, str], dict[str, Any], float]:
+    """Worker: one job's metrics (or ``n/a``, or a failure with its cause).
+
+    Causes besides the plant's faults: ``exception`` (the factory or the controller raised;
+    the detail is the exception), ``exit`` (it called ``sys.exit``), ``timeout`` (the run took
+    more than ``timeout`` s of wall time; None: no limit)."""
+    quiet_mujoco()
     t0 = time.perf_counter()
+    previous = None
+    if timeout:
+        previous = signal.signal(signal.SIGALRM, _on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, timeout)
     try:
         factory = None if job.target is None else load_factory(job.target)
         rec = simulate_run(job.plant, job.task, job.controller, factory, name=job.label)
         res = scorecard.run_result(rec)
     except NotImplementedError as err:
         res = {"status": "n/a", "detail": _one_line(err)}
+    except RunTimeout:
+        res = _failure("timeout", f"the run took more than {timeout:g} s of wall time (--run-timeout)")
+    except SystemExit as err:  # a controller must not end the evaluation
+        res = _failure("exit", f"the controller called sys.exit({err.code!r})")
+    except ControllerExit as err:
+        res = _failure("exit", str(err))
     except Exception as err:  # noqa: BLE001 (a user's controller may raise anything)
         if job.target is None and not isinstance(err, SpecError):
             raise  # a bug of the built-in laws is not a score
-        res = {"status": "failed", "cause": "exception", "t_fault": None, "flags": [],
-               "detail": _one_line(err), **{m: None for m in ("rms_err", "max_err", "force_err",
-                                                             "effort", "contact_fraction", "max_gap")}}
+        res = _failure("exception", _one_line(err))
+    finally:
+        if timeout:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
     return (job.cell, job.draw, job.label), res, time.perf_counter() - t0
 
 
@@ -306,8 +369,10 @@ class WorkerDied(RuntimeError):
 
 
 def execute(jobs: list[Job], *, workers: int | None = None, report: Reporter | None = None,
-            on_done: Callable[[tuple, dict, float], None] | None = None) -> dict[tuple, dict]:
-    """Run ``jobs`` (longest first) in ``workers`` processes; results by (cell, draw, law)."""
+            on_done: Callable[[tuple, dict, float], None] | None = None,
+            timeout: float | None = RUN_TIMEOUT) -> dict[tuple, dict]:
+    """Run ``jobs`` (longest first) in ``workers`` processes; results by (cell, draw, law).
+    ``timeout``: wall seconds per run (:func:`run_job`)."""
     order = sorted(range(len(jobs)), key=lambda i: -jobs[i].cost)
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs) or 1))
     results: dict[tuple, dict] = {}
@@ -319,11 +384,11 @@ def execute(jobs: list[Job], *, workers: int | None = None, report: Reporter | N
 
     if workers == 1:
         for i in order:
-            done(*run_job(jobs[i]))
+            done(*run_job(jobs[i], timeout))
         return results
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
     try:
-        futures = [pool.submit(run_job, jobs[i]) for i in order]
+        futures = [pool.submit(run_job, jobs[i], timeout) for i in order]
         for fut in as_completed(futures):
             done(*fut.result())
     except BrokenProcessPool:
@@ -389,10 +454,15 @@ def suite_file(suite: Suite) -> str:
 
 
 def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
-             report: Reporter | None = None) -> dict[str, Any]:
-    """The scorecard document of ``ref`` and the baselines on every cell of ``suite``."""
+             report: Reporter | None = None, timeout: float | None = RUN_TIMEOUT,
+             planned: tuple[list[Job], dict] | None = None) -> dict[str, Any]:
+    """The scorecard document of ``ref`` and the baselines on every cell of ``suite``.
+
+    ``timeout``: wall seconds per run (a longer run fails with cause ``timeout``); ``planned``:
+    :func:`plan`'s result when the caller checked it already."""
+    quiet_mujoco()
     t0 = time.perf_counter()
-    jobs, unavailable = plan(suite, ref)
+    jobs, unavailable = planned if planned is not None else plan(suite, ref)
     laws = laws_of(suite, ref)
     per_cell = {k: sum(1 for j in jobs if j.cell == k) for k in range(len(suite.cells))}
     finished = dict.fromkeys(per_cell, 0)
@@ -415,7 +485,7 @@ def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
             report(f"[{suite.name} {cells_done}/{len(suite.cells)}] {suite.cells[k].id}: {per_cell[k]} runs, "
                    f"{time.perf_counter() - t0:.0f} s")
 
-    results = execute(jobs, workers=workers, report=report, on_done=on_done)
+    results = execute(jobs, workers=workers, report=report, on_done=on_done, timeout=timeout)
     cells = []
     for k, cell in enumerate(suite.cells):
         entries = {}
@@ -470,7 +540,7 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"a built-in law ({', '.join(LAWS)}) or a factory path.py:Name / module:Name, "
                         "factory(plant, task_spec, controller_spec) -> Controller")
     p.add_argument("--suite", default="v1", help="a bundled suite's name or a .toml file (default: v1)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=out_path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                    help="parallel worker processes (default: number of CPUs; results are identical)")
     p.add_argument("--quick", action="store_true",
@@ -480,6 +550,9 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                         "patterns, e.g. 'arm_*/nominal,wheel/*'")
     p.add_argument("--limit", type=positive_int, default=None, metavar="N", help="only the first N cells")
     p.add_argument("--no-plot", action="store_true", help="skip the figure")
+    p.add_argument("--run-timeout", type=positive_seconds, default=RUN_TIMEOUT, metavar="S",
+                   help=f"wall seconds one run may take; a longer run fails with cause 'timeout' "
+                        f"(default: {RUN_TIMEOUT:g})")
     return p
 
 
@@ -494,17 +567,23 @@ def _on_term(signum, frame):
 def evaluate_command(args: argparse.Namespace, report: Reporter | None = None) -> int:
     """Exit status: 0 scorecard written (failed runs are scored as failures); 1 a worker died;
     2 bad input (one line on stderr); 130 / 143 interrupted by SIGINT / SIGTERM."""
-    from ..run.output import check_folder
+    from ..run.output import check_folder, lock_folder
 
+    quiet_mujoco()
     report = report or (lambda msg: print(msg, file=sys.stderr, flush=True))
     previous = signal.signal(signal.SIGTERM, _on_term)
+    lock = None
     try:
+        # every check before the first write (nothing is created for a refused input)
+        check_folder(args.out)
         ref = parse_controller(args.controller)
         suite = load_suite(args.suite, quick=args.quick)
         patterns = [p.strip() for p in args.cells.split(",") if p.strip()] if args.cells else None
         suite = select(suite, patterns, args.limit)
-        check_folder(args.out)
-        doc = evaluate(suite, ref, workers=args.jobs, report=report)
+        planned = plan(suite, ref)
+        lock = lock_folder(args.out, f"afc-mj evaluate {args.controller}")
+        doc = evaluate(suite, ref, workers=args.jobs, report=report, planned=planned,
+                       timeout=getattr(args, "run_timeout", RUN_TIMEOUT))
         paths = scorecard.write(doc, args.out, plot=not args.no_plot)
     except KeyboardInterrupt:
         print("afc-mj: interrupted by SIGINT; no scorecard written", file=sys.stderr)
@@ -519,6 +598,8 @@ def evaluate_command(args: argparse.Namespace, report: Reporter | None = None) -
         return EXIT_BAD_INPUT if isinstance(err, SpecError) else EXIT_FAILED
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if lock is not None:
+            lock.release()
     report(f"scorecard of {ref.label} on {doc['suite']['version']} in {paths[0].parent}")
     return EXIT_OK
 

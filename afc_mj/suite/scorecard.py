@@ -84,6 +84,7 @@ def run_result(rec) -> dict[str, Any]:
                            "contact_fraction": None, "max_gap": None}
     if meta["status"] == "failed":
         out["cause"], out["t_fault"] = meta["fault"]["cause"], float(meta["fault"]["t"])
+        out["detail"] = " ".join(str(meta["fault"].get("detail") or "").split()) or None
     if "t" not in rec.arrays or len(rec["t"]) == 0:
         return out
     if "in_contact" in rec.arrays:
@@ -129,7 +130,8 @@ def _max(vals):
 def aggregate(cell, runs: list[dict[str, Any]] | None, alpha: float, note: str | None = None) -> dict:
     """One law's entry in one cell from its runs' results (None: the law is not available)."""
     entry: dict[str, Any] = {"available": runs is not None, "note": note, "draws": cell.draws,
-                             "completed": 0, "failure_rate": None, "causes": {}, "flags": {},
+                             "completed": 0, "failure_rate": None, "causes": {}, "details": [],
+                             "flags": {},
                              **{m: None for m in VALUE_METRICS}, "score": None, "score_force": None}
     if runs is None:
         return entry
@@ -139,6 +141,9 @@ def aggregate(cell, runs: list[dict[str, Any]] | None, alpha: float, note: str |
     for r in runs:
         if r["cause"]:
             entry["causes"][r["cause"]] = entry["causes"].get(r["cause"], 0) + 1
+            text = f"{r['cause']}: {r.get('detail') or 'no detail'}"[:MAX_DETAIL]
+            if text not in entry["details"] and len(entry["details"]) < MAX_DETAILS:
+                entry["details"].append(text)
         for f in r["flags"]:
             entry["flags"][f] = entry["flags"].get(f, 0) + 1
     entry["causes"] = dict(sorted(entry["causes"].items()))
@@ -183,11 +188,14 @@ def summary(cells: list[dict], laws: list[str]) -> dict[str, dict]:
 
 # ----------------------------------------------------------------------------- JSON schema
 
+# A failed law's distinct causes with their messages (``details``): at most this many, each
+# cut to MAX_DETAIL characters.
+MAX_DETAILS, MAX_DETAIL = 5, 300
 _NUM = {"type": ["number", "null"]}
 _COUNTS = {"type": "object", "additionalProperties": {"type": "integer", "minimum": 1}}
 ENTRY_SCHEMA = {
     "type": "object",
-    "required": ["available", "note", "draws", "completed", "failure_rate", "causes", "flags",
+    "required": ["available", "note", "draws", "completed", "failure_rate", "causes", "details", "flags",
                  *VALUE_METRICS, "score", "score_force"],
     "additionalProperties": False,
     "properties": {
@@ -195,6 +203,7 @@ ENTRY_SCHEMA = {
         "draws": {"type": "integer", "minimum": 1}, "completed": {"type": "integer", "minimum": 0},
         "failure_rate": {"type": ["number", "null"], "minimum": 0, "maximum": 1},
         "causes": _COUNTS, "flags": _COUNTS,
+        "details": {"type": "array", "items": {"type": "string"}, "maxItems": MAX_DETAILS},
         **{m: ({"type": ["number", "null"], "minimum": 0, "maximum": 1}
                if m == "contact_fraction" else {"type": ["number", "null"], "minimum": 0})
            for m in VALUE_METRICS},
@@ -299,8 +308,8 @@ def _type_ok(v, t: str) -> bool:
 
 def schema_errors(value, schema: dict, where: str = "$") -> list[str]:
     """Errors of ``value`` against ``schema`` (the subset of JSON Schema that :data:`SCHEMA`
-    uses: type, const, enum, required, properties, additionalProperties, items, minimum,
-    maximum)."""
+    uses: type, const, enum, required, properties, additionalProperties, items, maxItems,
+    minimum, maximum)."""
     errs: list[str] = []
     if "const" in schema and value != schema["const"]:
         return [f"{where}: expected {schema['const']!r}, got {value!r}"]
@@ -329,6 +338,8 @@ def schema_errors(value, schema: dict, where: str = "$") -> list[str]:
                 errs.append(f"{where}: unexpected {k!r}")
             elif isinstance(extra, dict):
                 errs += schema_errors(v, extra, f"{where}.{k}")
+    if isinstance(value, list) and len(value) > schema.get("maxItems", len(value)):
+        errs.append(f"{where}: more than {schema['maxItems']} items")
     if isinstance(value, list) and "items" in schema:
         for i, v in enumerate(value):
             errs += schema_errors(v, schema["items"], f"{where}[{i}]")
@@ -456,6 +467,12 @@ def markdown(doc: dict) -> str:
             lines.append(f"| {c['id']} | {law} | {e['draws']} | {_fmt(e['rms_err'])} | {_fmt(e['max_err'])} "
                          f"| {_fmt(e['force_err'])} | {_fmt(e['effort'])} | {fails} | "
                          f"{_fmt(e['cvar_rms_err'])} | {cf} | {_fmt(e['max_gap'])} |")
+    failures = [(c["id"], law, d) for c in doc["cells"] for law in laws
+                for d in c["results"][law]["details"]]
+    if failures:
+        lines += ["", "## Failures", "", "The cause of each failed run, with its message (distinct "
+                  "messages per cell and law).", "", "| cell | law | cause |", "|---|---|---|"]
+        lines += [f"| {cid} | {law} | {_md_cell(d)} |" for cid, law, d in failures]
     lines += ["", "## Cells", "", "| cell | condition | parameters | duration (s) | window (s) | draws |",
               "|---|---|---|---|---|---|"]
     for c in doc["cells"]:
@@ -463,6 +480,11 @@ def markdown(doc: dict) -> str:
         lines.append(f"| {c['id']} | {c['condition']} | {params} | {c['duration']:g} | {c['window']:.4g} "
                      f"| {c['draws']} |")
     return "\n".join(lines) + "\n"
+
+
+def _md_cell(text: str) -> str:
+    """Text for a Markdown table cell: one line, pipes escaped."""
+    return " ".join(text.split()).replace("|", "\\|")
 
 
 def _fmt_param(v) -> str:
