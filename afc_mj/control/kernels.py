@@ -5,7 +5,7 @@ The classes of :mod:`afc_mj.control.fuzzy`, :mod:`~afc_mj.control.approximator`,
 :mod:`~afc_mj.control.force` and :mod:`~afc_mj.control.laws` are the readable reference;
 the functions here compute the same formulas, in the same floating-point operation order
 wherever the reference's order is defined by numpy elementwise arithmetic, as plain
-functions of arrays: ``@njit(cache=True)``, fixed-order loops, and no allocation (every
+functions of arrays: ``@kernel()``, fixed-order loops, and no allocation (every
 result goes into an output or work array the caller passes in). Sums the reference leaves
 to BLAS (``Y @ theta``, ``theta @ theta``, ``J.T @ lambda_c``, ...) are sequential loops
 here, so those results agree with the reference to a few ulps, not bit for bit.
@@ -35,8 +35,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from ..jit import kernel
 from .projection import ON_SPHERE
 
 # Membership shape codes (column 0 of a sets table).
@@ -69,7 +68,7 @@ SPEC_SIZE = 11
 # --- fuzzy basis: Lemma 2.1, eq. (2) ---------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def logistic(z):
     """``1 / (1 + exp(-z))`` in the reference's overflow-free form (``fuzzy._logistic``)."""
     e = math.exp(-abs(z))
@@ -77,7 +76,7 @@ def logistic(z):
     return r if z >= 0 else e * r
 
 
-@njit(cache=True)
+@kernel()
 def pairwise_sum(a, start, n):
     """``a[start:start + n].sum()``; in numpy's summation order (8 accumulators) up to 128 terms.
 
@@ -124,7 +123,7 @@ def pairwise_sum(a, start, n):
     return total
 
 
-@njit(cache=True)
+@kernel()
 def membership(x, sets, out):
     """Membership degrees ``mu_j(x)`` of one partition (``FuzzyPartition.membership``).
 
@@ -139,7 +138,7 @@ def membership(x, sets, out):
             out[j] = math.exp(-sets[j, 2] * u * u)
 
 
-@njit(cache=True)
+@kernel()
 def basis(x, sets, out):
     """Normalized memberships ``mu_j(x) / sum_l mu_l(x)`` of eq. (2) for one input.
 
@@ -152,7 +151,7 @@ def basis(x, sets, out):
         out[j] = out[j] / total
 
 
-@njit(cache=True)
+@kernel()
 def grid_basis(values, inputs, sets, mu, out):
     """Normalized basis of the full rule grid over several inputs, eq. (2) (``grid_basis``).
 
@@ -183,7 +182,7 @@ def grid_basis(values, inputs, sets, mu, out):
 # --- partitioned fuzzy approximator: Sec. V, eqs. (51)-(53) -----------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def fuzzy_features(spec, inputs, sets, q1, qd1, mu, y_m, y_v, y_c):
     """``y_m`` (position grid, ``R_m``) and ``y_c = y_m (x) y_v`` (position x velocity
     grid, ``R_c``) of the partitioned approximator (``PartitionedFuzzyApproximator.basis``).
@@ -203,7 +202,7 @@ def fuzzy_features(spec, inputs, sets, q1, qd1, mu, y_m, y_v, y_c):
             y_c[r * rules_v + s] = y_m[r] * y_v[s]
 
 
-@njit(cache=True)
+@kernel()
 def fuzzy_apply(spec, y_m, y_c, zeta1, zeta2, theta, out):
     """``out = Y theta`` of ``Y = [Y_M Y_C Y_G]`` (eqs. (51)-(53)) without forming ``Y``.
 
@@ -236,7 +235,7 @@ def fuzzy_apply(spec, y_m, y_c, zeta1, zeta2, theta, out):
         out[i] = s
 
 
-@njit(cache=True)
+@kernel()
 def fuzzy_apply_transpose(spec, y_m, y_c, zeta1, zeta2, v, grad):
     """``grad = Y^T v`` of ``Y = [Y_M Y_C Y_G]`` (eqs. (51)-(53)) without forming ``Y``.
 
@@ -269,7 +268,7 @@ def fuzzy_apply_transpose(spec, y_m, y_c, zeta1, zeta2, v, grad):
 # --- classical regressors (Remark 3.5) -------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def arm_regressor(par, q1, qd1, zeta1, zeta2, Y):
     """Case 5 regressor of Example 1 (``ArmRegressor.regressor``, from (60) on ``q2 = q2*``).
 
@@ -286,7 +285,7 @@ def arm_regressor(par, q1, qd1, zeta1, zeta2, Y):
     Y[1, 1] = (l2**2 + l1 * l2 * c2) * z1 + l1 * l2 * s2 * v * z2 + l2 * g * c12
 
 
-@njit(cache=True)
+@kernel()
 def dense_apply(Y, theta, out):
     """``out = Y theta`` (the ``Y theta`` term of (23)/(48)) for a dense classical regressor
     ``Y`` ``(rows, cols)``; sequential sums. ``out`` ``(rows,)`` in generalized-force units."""
@@ -297,7 +296,7 @@ def dense_apply(Y, theta, out):
         out[i] = s
 
 
-@njit(cache=True)
+@kernel()
 def dense_apply_transpose(Y, v, grad):
     """``grad = Y^T v`` (the update direction of (22)/(35)/(47) before ``-gamma``) for a dense
     ``Y`` ``(rows, cols)``; sequential sums. ``grad`` ``(cols,)``."""
@@ -308,7 +307,7 @@ def dense_apply_transpose(Y, v, grad):
         grad[j] = s
 
 
-@njit(cache=True)
+@kernel()
 def approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, v, feat, y_theta, grad):
     """``y_theta = Y theta`` and ``grad = Y^T v`` for the approximator ``spec`` (any kind).
 
@@ -342,7 +341,7 @@ def approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, v, feat, y_the
             grad[i] = zeta1[i] * v[i]
 
 
-@njit(cache=True)
+@kernel()
 def feature_size(spec):
     """Length of the ``feat`` scratch :func:`approximate` needs for ``spec``."""
     kind = spec[SPEC_KIND]
@@ -357,7 +356,7 @@ def feature_size(spec):
 # --- projection laws (22)/(35)/(47) and their Euler step ------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def smooth_rate(theta, raw, bound, delta, out):
     """``thetadot`` of the smoothed projection (35) for ``raw = -gamma Y^T v``.
 
@@ -380,7 +379,7 @@ def smooth_rate(theta, raw, bound, delta, out):
     return True
 
 
-@njit(cache=True)
+@kernel()
 def hard_rate(theta, raw, bound, out):
     """``thetadot`` of the standard projection (22)/(45)/(47) for ``raw = -gamma Y^T v``.
 
@@ -403,7 +402,7 @@ def hard_rate(theta, raw, bound, out):
     return True
 
 
-@njit(cache=True)
+@kernel()
 def euler_step(theta, raw, kind, bound, delta, dt, rate):
     """One explicit-Euler step (``dt`` s) of the projected law, in place on ``theta``.
 
@@ -430,7 +429,7 @@ def euler_step(theta, raw, kind, bound, delta, dt, rate):
     return active
 
 
-@njit(cache=True)
+@kernel()
 def adapt(theta, grad, groups_i, groups_f, dt, raw, active):
     """Euler step of ``thetadot = Proj[-gamma Y^T v]`` per parameter group (``_adapt``).
 
@@ -447,7 +446,7 @@ def adapt(theta, grad, groups_i, groups_f, dt, raw, active):
                                groups_f[g, 2], dt, raw[a:b])
 
 
-@njit(cache=True)
+@kernel()
 def group_norms_sq(theta, groups_i, out):
     """``||theta_g||^2`` per parameter group into ``out`` ``(n_groups,)`` (weight units^2)."""
     for g in range(groups_i.shape[0]):
@@ -460,7 +459,7 @@ def group_norms_sq(theta, groups_i, out):
 # --- force feedback of (23) -------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def force_command(lam, lam_d, k_lambda, gain, literal, last, out):
     """``lambda_c`` of (23) in discrete time (``ForceFeedback.command``), shape ``(m,)``.
 
@@ -488,7 +487,7 @@ def force_command(lam, lam_d, k_lambda, gain, literal, last, out):
 # --- the two laws ----------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2):
     """Errors (16) and the known signals of Sec. V, shape ``(kappa,)`` each.
 
@@ -507,13 +506,13 @@ def tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar
         zeta2[k] = qd_ref[k] - p * x1
 
 
-@njit(cache=True)
+@kernel()
 def step_work_size(spec, kappa, n):
     """Length of the ``work`` array :func:`holonomic_step` / :func:`nonholonomic_step` need."""
     return 6 * kappa + 2 * n + 2 * spec[SPEC_N_PARAMS] + feature_size(spec)
 
 
-@njit(cache=True)
+@kernel()
 def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
                    free, law, literal, E, spec, inputs, coef, groups_i, groups_f,
                    theta, active, force_last, lam_c, work, tau):
@@ -581,7 +580,7 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
         adapt(theta, grad, groups_i, groups_f, dt, raw, active)
 
 
-@njit(cache=True)
+@kernel()
 def nonholonomic_step(q, qd, q_ref, qd_ref, qdd_ref, free, law, RtB_inv, spec, inputs, coef,
                       groups_i, groups_f, theta, active, work, tau):
     """One control period of Corollary 4.1, eqs. (47)-(48) (``NonholonomicController.control``).

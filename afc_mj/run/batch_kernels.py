@@ -38,9 +38,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..control import kernels as K
+from ..jit import kernel
 
 # Fault codes (fault[i, 0]); RUNNING = still stepping.
 RUNNING, BAD_TORQUE, WARNING, NONFINITE, SINGULAR, LOST_CONTACT, MUJOCO_ERROR, CONSTRAINTS = range(8)
@@ -62,7 +62,7 @@ N_RECORDS = 14
 SENSOR_WIDTH = 14  # found(1) force(3) dist(1) pos(3) normal(3) tangent(3)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _row(dec, j, k):
     """Row of step ``k`` in the block buffer of record array ``j``, or -1 when ``k`` is not
     recorded there: ``dec[j]`` is the array's decimation (0: not recorded) and
@@ -75,7 +75,7 @@ def _row(dec, j, k):
     return ((k // block) % 2) * (block // d) + (k % block) // d
 
 
-@njit(cache=True)
+@kernel()
 def healthy(state, qpos, nq, qvel, nv, warn, warn_ids, warn0):
     """``(code, arg)``: :data:`WARNING` with the index in ``warn_ids`` of the first warning
     counter that rose, :data:`NONFINITE`, or :data:`RUNNING`, as
@@ -88,7 +88,7 @@ def healthy(state, qpos, nq, qvel, nv, warn, warn_ids, warn0):
     return RUNNING, 0
 
 
-@njit(cache=True)
+@kernel()
 def tendon_force(ten_J, adr, nnz, colind, qfrc, exact):
     """The force ``f`` of a one-row tendon equality from ``qfrc_constraint = J^T f``.
 
@@ -140,7 +140,7 @@ def tendon_force(ten_J, adr, nnz, colind, qfrc, exact):
     return best
 
 
-@njit(cache=True)
+@kernel()
 def tendon_rate(ten_J, adr, nnz, colind, qvel):
     """``J . qvel`` of a sparse ``ten_J`` row, summed in column order (MuJoCo's ``efc_vel``)."""
     s = 0.0
@@ -149,7 +149,7 @@ def tendon_rate(ten_J, adr, nnz, colind, qvel):
     return s
 
 
-@njit(cache=True)
+@kernel()
 def _observe(i, k, cfg, idx, q, qd, lam, nstd, noise, qo, qdo, lamo):
     """The controller's view of ``q``, ``qd``, ``lam``: with the run's noise (as
     :class:`afc_mj.realism.Realism`: ``x + std * z``, ``z`` for q, then qd, then lambda)."""
@@ -170,7 +170,7 @@ def _observe(i, k, cfg, idx, q, qd, lam, nstd, noise, qo, qdo, lamo):
             lamo[r] = lam[r]
 
 
-@njit(cache=True)
+@kernel()
 def _realism_out(i, k, idx, cmd, delay_buf, limits, tau):
     """``tau`` applied: ``cmd`` delayed by ``idx[i, I_DELAY]`` steps (zeros first), then
     clipped to ``limits[i]`` (``[low, high]``) when the run has a torque limit. Returns
@@ -201,7 +201,7 @@ def _realism_out(i, k, idx, cmd, delay_buf, limits, tau):
     return ok
 
 
-@njit(cache=True)
+@kernel()
 def _apply_and_record(i, k, cfg, act, vadr, binv, dist_row, state, tau, cmd, theta, gi,
                       active, dec, rec_tau, rec_taucmd, rec_tnorm, rec_active):
     """``ctrl`` (``B^-1 tau`` unless ``B = I``), ``qfrc_applied = d``, and the row's ``tau``,
@@ -239,7 +239,7 @@ def _apply_and_record(i, k, cfg, act, vadr, binv, dist_row, state, tau, cmd, the
             rec_active[row, i, g] = active[g]
 
 
-@njit(cache=True)
+@kernel()
 def _write_state(i, k, cfg, qadr, vadr, state, qcur, qdcur, qvel_start, dec, rec_q, rec_qd, rec_qpos,
                  rec_qvel):
     """Row ``k``'s state: the plant coordinates into ``qcur``/``qdcur`` (and ``qvel_start``, the
@@ -270,7 +270,7 @@ def _write_state(i, k, cfg, qadr, vadr, state, qcur, qdcur, qvel_start, dec, rec
             rec_qvel[row, i, j] = state[v0 + j]
 
 
-@njit(cache=True)
+@kernel()
 def _nan_row(i, r, dec, j, arr):
     row = _row(dec, j, r)
     if row >= 0:
@@ -281,7 +281,7 @@ def _nan_row(i, r, dec, j, arr):
 # --- holonomic plants -------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def _measured_geometry(i, cfg, free, dep, vadr, ten_id, rowadr, nnz, colind, ten_J, ten_len, cond_max,
                        J, L):
     """``J`` (spec's units) and ``L`` of the new state into ``J[i]``, ``L[i]`` as
@@ -317,7 +317,7 @@ def _measured_geometry(i, cfg, free, dep, vadr, ten_id, rowadr, nnz, colind, ten
     return True
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@kernel(nogil=True, _nrt=False)
 def holonomic_batch(k, sims, cfg, idx, qadr, vadr, act, free, dep, warn_ids, ten_id, ten_rowadr,
                     ten_nnz, ten_colind, cond_max,
                     state, warn, warn0, nefc, qfrc_c, ten_J, ten_len, J_start, len_start, nefc_start, eq_data,
@@ -445,7 +445,7 @@ def holonomic_batch(k, sims, cfg, idx, qadr, vadr, act, free, dep, warn_ids, ten
 # --- rolling plants ---------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel()
 def contact_reading(sd, adr, mu, cdof, subcom, root, chain, vadr, qd, out):
     """One rolling pair from its contact sensor block ``sd[adr:adr + 14]`` (normal from the
     wheel to the ground): ``out = [lambda_x, lambda_y, normal force, slip_x, slip_y,
@@ -494,7 +494,7 @@ def contact_reading(sd, adr, mu, cdof, subcom, root, chain, vadr, qd, out):
     return True
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@kernel(nogil=True, _nrt=False)
 def rolling_batch(k, sims, cfg, idx, qadr, vadr, act, free, warn_ids, sens_adr, root, chain,
                   state, warn, warn0, sensordata, cdof, subcom, mu,
                   qcur, qdcur, qvel_start, scratch, fault,

@@ -54,11 +54,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from numba import carray, njit, types
+from numba import carray, types
 from numba.extending import intrinsic
 
 from ..control import kernels as K
 from ..control.compiled import CompiledHolonomicController, CompiledNonholonomicController
+from ..jit import kernel
 from ..physics.geometry import GeometryError, holonomic_L
 from ..physics.holonomic import PARTITION_COND_MAX, HolonomicPlant
 from ..physics.mjplant import _BAD_WARNINGS
@@ -121,32 +122,32 @@ FIRST, MEASURE, CONTROL, CHECK = 1, 2, 4, 8
 OK, BAD_TORQUE, WARNING, NONFINITE, SINGULAR, LOST_CONTACT, BAIL = range(7)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _f(P, s):
     return carray(_p_f64(P[2 * s]), (P[2 * s + 1],))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _f2(P, s, cols):
     return carray(_p_f64(P[2 * s]), (P[2 * s + 1] // max(cols, 1), cols))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _i(P, s):
     return carray(_p_i64(P[2 * s]), (P[2 * s + 1],))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _i2(P, s, cols):
     return carray(_p_i64(P[2 * s]), (P[2 * s + 1] // max(cols, 1), cols))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _b(P, s):
     return carray(_p_bool(P[2 * s]), (P[2 * s + 1],))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _b2(P, s, cols):
     return carray(_p_bool(P[2 * s]), (P[2 * s + 1] // max(cols, 1), cols))
 
@@ -189,7 +190,7 @@ class _Table:
 # --- the kernels ---------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def tendon_force(ten_J, adr, nnz, colind, qfrc):
     """``f = (J . qfrc) / (J . J)``: the force of a one-row tendon equality whose sparse row of
     ``ten_J`` starts at ``adr`` (``nnz`` entries, columns ``colind``), from ``qfrc_constraint``
@@ -203,7 +204,7 @@ def tendon_force(ten_J, adr, nnz, colind, qfrc):
     return num / den
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def tendon_rate(ten_J, adr, nnz, colind, qvel):
     """``J . qvel`` of a sparse ``ten_J`` row (MuJoCo's ``efc_vel`` of the equality)."""
     s = 0.0
@@ -212,7 +213,7 @@ def tendon_rate(ten_J, adr, nnz, colind, qvel):
     return s
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def contact_reading(sd, adr, cdof, subcom, root, chain, vadr, qd, out):
     """One rolling pair from its contact sensor block ``sd[adr:adr + 14]`` (``found force dist
     pos normal tangent``, frame from the wheel to the ground): ``out = [lambda_x, lambda_y,
@@ -255,7 +256,7 @@ def contact_reading(sd, adr, cdof, subcom, root, chain, vadr, qd, out):
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def friction_ratio(lx, ly, mu, normal):
     """``|lambda| / (mu N)``, infinite without a positive normal force (the plant's reading;
     numba's ``math.hypot`` is the C library's, as numpy's ``hypot``)."""
@@ -264,7 +265,7 @@ def friction_ratio(lx, ly, mu, normal):
     return np.inf
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _healthy(P, cfg):
     """OK, or WARNING + 8 w / NONFINITE as :meth:`afc_mj.physics.mjplant.MjPlant._check`."""
     warn = carray(_p_i32(P[2 * S_WARN]), (P[2 * S_WARN + 1],))
@@ -281,7 +282,7 @@ def _healthy(P, cfg):
     return OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _write_state(k, P, cfg):
     """Row ``k`` of ``q``, ``qd``, ``qpos``, ``qvel`` from MuJoCo's current state."""
     n = cfg[C_N]
@@ -302,7 +303,7 @@ def _write_state(k, P, cfg):
         rv[k, j] = qvel[j]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _apply(k, P, cfg, tau):
     """``ctrl`` (through ``B^-1`` unless ``B = I``), ``qfrc_applied``, the recorded ``tau``."""
     n = cfg[C_N]
@@ -329,7 +330,7 @@ def _apply(k, P, cfg, tau):
         rtau[k, a] = tau[a]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _diagnostics(k, P, cfg):
     ng = cfg[C_NGROUPS]
     if ng == 0:
@@ -344,13 +345,13 @@ def _diagnostics(k, P, cfg):
         ra[k, g] = active[g]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _coef_cols(P):
     """Columns of the approximator's ``coef`` table: 6 for the arm regressor, else 3."""
     return 6 if _i(P, S_SPEC)[K.SPEC_KIND] == K.ARM else 3
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _finite(x):
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
@@ -358,7 +359,7 @@ def _finite(x):
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _holonomic_measure(r, P, cfg):
     """Row ``r``'s lambda and readings after its step, then the state of row ``r + 1``."""
     code = _healthy(P, cfg)
@@ -404,7 +405,7 @@ def _holonomic_measure(r, P, cfg):
     return OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def partition_L(J, free, dep, cond_max, reciprocal, L):
     """``L[dep] = -J2^{-1} J1`` of (8) for a one-row ``J`` ``(1, n)`` into ``L`` ``(n, kappa)``
     (whose ``L[free]`` rows hold ``I``), as :func:`afc_mj.physics.geometry.holonomic_L`
@@ -433,7 +434,7 @@ def partition_L(J, free, dep, cond_max, reciprocal, L):
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _measured_geometry(P, cfg):
     """``J`` (spec's units: ``s ten_J``) and ``L`` of the current state into their slots, or
     SINGULAR (:func:`partition_L` with the plant's ``cond_max``)."""
@@ -456,7 +457,7 @@ def _measured_geometry(P, cfg):
     return OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _holonomic_control(k, P, cfg):
     n = cfg[C_N]
     kappa = cfg[C_KAPPA]
@@ -496,7 +497,7 @@ def _holonomic_control(k, P, cfg):
     return OK
 
 
-@njit(cache=True)
+@kernel()
 def holonomic_kernel(k, mode, P):
     """One control period of the fused holonomic loop (module docstring): ``mode`` bits
     FIRST (state row 0), MEASURE (row ``k - 1`` after its step), CONTROL (row ``k``); CHECK
@@ -515,7 +516,7 @@ def holonomic_kernel(k, mode, P):
     return OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rolling_measure(r, P, cfg):
     code = _healthy(P, cfg)
     if code != OK:
@@ -553,7 +554,7 @@ def _rolling_measure(r, P, cfg):
     return OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rolling_control(k, P, cfg):
     n = cfg[C_N]
     kappa = cfg[C_KAPPA]
@@ -574,7 +575,7 @@ def _rolling_control(k, P, cfg):
     return OK
 
 
-@njit(cache=True)
+@kernel()
 def rolling_kernel(k, mode, P):
     """One control period of the fused rolling loop; ``mode`` as :func:`holonomic_kernel`."""
     cfg = _i(P, S_CFG)
@@ -1128,8 +1129,8 @@ def compile_fast() -> float:
     cold compile links the controller kernels in, so it costs about as much as
     :func:`afc_mj.control.compiled.compile_all`; a warm load takes milliseconds."""
     t0 = time.perf_counter()
-    for kernel in (holonomic_kernel, rolling_kernel):
-        kernel.compile((types.int64, types.int64, types.Array(types.int64, 1, "C")))
+    for k in (holonomic_kernel, rolling_kernel):
+        k.compile((types.int64, types.int64, types.Array(types.int64, 1, "C")))
     return time.perf_counter() - t0
 
 

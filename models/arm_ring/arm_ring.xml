@@ -19,7 +19,9 @@
        "discrete" integrator treats constraint rows implicitly, so the contact below may be
        near rigid at this timestep; gravity 9.8 m/s^2 in the arm's plane. -->
   <option timestep="0.001" integrator="discrete" gravity="0 -9.8 0">
-    <!-- refsafe off: keep the authored contact stiffness (solref[0] = 1e-5 s < 2 timesteps).
+    <!-- refsafe off: keep the authored contact time constant (solref[0] = 2 ms = 2 timesteps:
+         refsafe would keep it, but arm_circle.xml's 1e-5 s equality needs refsafe off and the
+         two models keep one option set).
          Contacts stay ON (arm_circle.xml disables them): the ring's contact is the constraint.
          Only the explicit <pair> below collides: every geom has contype = conaffinity = 0. -->
     <flag refsafe="disable"/>
@@ -124,10 +126,11 @@
          condim 1: frictionless, only the normal force acts (the paper's constraint force is
          along J^T, the radial direction; friction along the ring would add a tangential force
          the model (9) does not have). friction: ignored with condim 1; 0 to say so.
-         solref: timeconst 1e-5 s (a hundredth of the timestep, allowed by the discrete
-         integrator with refsafe off, as the equality of arm_circle.xml), damping ratio 1
-         (critical: an impact does not bounce). Pressing with f = 20 sqrt(2) N (lambda = 10)
-         the sphere sinks about 1e-10 m into the ring (README.md, measured).
+         solref: timeconst 2 ms (two timesteps), damping ratio 1 (critical: an impact does not
+         bounce). Not arm_circle.xml's 1e-5 s: a contact that corrects its whole depth within
+         one step throws the tip off the ring, and Case 2's loop then diverged (README.md).
+         Pressing with f_n = 27 to 34 N the sphere sits 4.1e-9 to 4.3e-9 m deep in the ring
+         (README.md, measured over Case 2's 20 s).
          solimp: impedance 0.9999 at all depths (a nearly hard contact), width 1 mm, midpoint
          0.5, power 2, as the equality of arm_circle.xml.
          margin 0 and gap 0: the contact exists exactly while the sphere overlaps the ring
