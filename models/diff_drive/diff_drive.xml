@@ -42,18 +42,26 @@
 <mujoco model="diff_drive">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- Same solver settings as wheel.xml, for the same reasons (see there):
-       timestep 1 ms = the paper's 1 kHz control rate (one physics step per control step);
+  <!-- Same solver settings as wheel.xml, for the same reasons (see there), but a finer step:
+       timestep 0.025 ms = 40 physics steps per 1 ms control step (control_dt in
+       diff_drive.toml stays 1 ms, the paper's 1 kHz control rate). The fuzzy law tracks this
+       light robot (A_R ~ 0.02 kg m^2) so closely that the integrator's O(timestep) error
+       shows: at 1 ms its last-period RMS errors theta_l / theta_r were 5.0e-4 / 3.4e-4 rad,
+       against 1.22e-4 / 1.95e-4 rad at 0.00625 ms (a quarter of this step); at 0.025 ms they
+       are within 1.2 % of those, PD's within 0.1 % (docs/convergence.md, written by
+       experiments/convergence.py). Not the contact: with solref 0.5 or 2 ms instead of 0.1 ms
+       the errors are the same at 1 ms and at 0.1 ms.
        integrator "discrete": contact rows solved implicitly, so the contact time constant may
        be below the timestep; cone elliptic: the isotropic Coulomb cone |lambda| <= mu N of
        frictional rolling; solver Newton: exact and fast for this 6-dof, 3-contact model;
        noslip_iterations 0 and impratio 1: the residual slip is discretization, not solver
        softness; gravity 9.81 m/s^2 only sets the normal forces (the motion is planar). -->
-  <option timestep="0.001" integrator="discrete" cone="elliptic" solver="Newton"
+  <option timestep="0.000025" integrator="discrete" cone="elliptic" solver="Newton"
           noslip_iterations="0" impratio="1" gravity="0 0 -9.81">
-    <!-- refsafe off: keep the authored 0.1 ms contact time constant (< timestep); the robot
-         starts at rest at its equilibrium penetration, so there is no impact to guard
-         against. -->
+    <!-- refsafe off: the authored 0.1 ms contact time constant (4 timesteps) is used as
+         written at any timestep (refsafe would raise it to 2 timesteps were it below, e.g. at
+         a 1 ms timestep); the robot starts at rest at its equilibrium penetration, so there
+         is no impact to guard against. -->
     <flag refsafe="disable"/>
   </option>
 
@@ -91,7 +99,7 @@
          condim 3: normal + two tangential friction directions only, so a wheel contact
          exerts no torsional torque about the vertical and no rolling resistance.
          friction mu = 1 (rubber on a hard floor): the largest |lambda| / (mu N) per wheel over
-         the 20 s runs of diff_drive.toml is 0.068 (fuzzy law; 0.061 pd), so the wheels never
+         the 20 s runs of diff_drive.toml is 0.068 (fuzzy law; 0.060 pd), so the wheels never
          slide (the rolling constraints hold). Only the first value is used with condim 3.
          solref 0.1 ms / damping ratio 1 and solimp 0.999 constant: as in wheel.xml (slip
          creep ~ (timeconst/2) x rotation rate of the rolling direction; the friction force is
@@ -198,9 +206,10 @@
 
   <keyframe>
     <!-- At rest at x = y = psi = theta_l = theta_r = 0, axle at its equilibrium height under
-         gravity: 0.1 m minus the contact penetration 5.37e-10 m (found by letting it settle
-         3 s; qvel then < 1e-14), so the run starts without a settling transient.
-         qpos = [x, y, z, psi, theta_l, theta_r]. -->
-    <key name="initial" qpos="0 0 0.09999999946336952 0 0 0"/>
+         gravity at the 0.025 ms timestep: 0.1 m minus the contact penetration 4.43e-11 m
+         (found by letting it settle 3 s: qpos then stays fixed, qvel ~1e-13 of round-off; the
+         equilibrium penetration depends on the timestep, 5.37e-10 m at 1 ms), so the run
+         starts without a settling transient. qpos = [x, y, z, psi, theta_l, theta_r]. -->
+    <key name="initial" qpos="0 0 0.09999999995565442 0 0 0"/>
   </keyframe>
 </mujoco>
