@@ -48,8 +48,8 @@ class Scripted:
 
 
 def _obs(k):
-    return Observation(t=0.001 * k, q=np.array([0.1, 0.2]) * k, qd=np.array([1.0, -1.0]), lam=np.array([10.0]),
-                       q_ref=np.zeros(1), qd_ref=np.zeros(1), qdd_ref=np.zeros(1))
+    return Observation(t=0.001 * k, q=np.array([0.1, 0.2]) * k, qd=np.array([1.0, -1.0]),
+                       lam=np.array([10.0]), q_ref=np.zeros(1), qd_ref=np.zeros(1), qdd_ref=np.zeros(1))
 
 
 COMMANDS = [(4.0, -6.0), (2.0, 0.25), (-2.0, 1.0), (0.5, -0.5)]
