@@ -1,4 +1,4 @@
-"""Command line of afc_mj.
+"""Command line of afc_mj (``afc-mj``, or ``python -m afc_mj``).
 
     afc-mj list
     afc-mj run NAME [--out DIR] [--duration S] [--no-plots] [--jobs N]
@@ -24,7 +24,7 @@ from .files import quiet_mujoco
 from .physics.mjcf import bundled_plants
 from .report.page import write_report
 from .run import commands
-from .run.runs import WorkerDied
+from .run.runs import WorkerDied, stderr_report
 from .specs.controller import LAWS
 from .specs.errors import SpecError
 from .study import add_study_parser, study_command
@@ -43,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"afc-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    sub.add_parser("list", help="list the experiments, bundled plants and controllers")
+    sub.add_parser("list", help="list the experiments, bundled plants, controllers, studies and "
+                               "suites")
     render.add_render_parser(sub)
     add_study_parser(sub)
     add_evaluate_parser(sub)
@@ -54,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the plant file's, or the paper's for the paper's plants)")
     run.add_argument("--controller", default=None,
                      help=f"with --plant: {', '.join(LAWS)}, all, or a .toml file with a "
-                          "[controller] table (default: fuzzy)")
+                          "[controller] table (default: the law of the plant file's "
+                          "[controller], else fuzzy)")
     run.add_argument("--out", type=out_path, default=Path("results"),
                      help="output folder (default: results)")
     run.add_argument("--duration", type=positive_seconds, default=None,
@@ -86,6 +88,15 @@ def _list() -> None:
         print(f"  {name:16s} {path.parent.name}/{path.name}")
     print(f"controllers (--controller): {', '.join(LAWS)}, all (regressor only on plants that "
           "supply one), or a .toml file")
+    from .study.cli_study import bundled_studies
+    from .suite.spec import bundled_suites
+
+    print("studies (afc-mj study NAME_OR_TOML --out DIR):")
+    for name, path in bundled_studies().items():
+        print(f"  {name:20s} {path.parent.name}/{path.name}")
+    print("suites (afc-mj evaluate CONTROLLER --suite NAME_OR_TOML --out DIR):")
+    for name, path in bundled_suites().items():
+        print(f"  {name:20s} {path.parent.name}/{path.name}")
 
 
 class Interrupted(BaseException):
@@ -151,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.video:
             folders = sorted({args.out / r["example"] for r in rows})
             for folder in folders:
-                render.render_folder(folder)
+                render.render_folder(folder, report=stderr_report)
         write_report(args.out)
         failed = [f"{r['example']}/{r['case']}" for r in rows if r["status"].startswith("failed")]
         manifest.finish("failed" if failed else "complete",

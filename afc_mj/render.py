@@ -46,6 +46,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -343,10 +344,12 @@ class Painter:
             self.force_ref = float(mags[0])
         scale = self.arrow_length / self.force_ref  # m per N
         width = 0.02 * float(self.model.stat.extent)
-        for (p, f), text in zip(arrows, labels, strict=False):
+        labels = list(labels)
+        for i, (p, f) in enumerate(arrows):
             mag = float(np.linalg.norm(f))
             if not np.isfinite(mag) or mag == 0.0:
                 continue
+            text = labels[i] if i < len(labels) else f"{mag:.3g} N"  # unlabelled: the magnitude
             length = min(scale * mag, 2 * self.arrow_length)
             tip = p + f / mag * length
             g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_ARROW), ARROW_RGBA)
@@ -553,10 +556,15 @@ def _imageio():
     return imageio
 
 
+PROGRESS_EVERY = 5.0  # s between progress lines of a video being rendered
+
+
 def render_recording(rec: Recording, out: str | Path, *, fps: float = 30.0, width: int = 640,
-                     height: int = 480, camera: str | None = None, shadows: bool = False) -> Path:
+                     height: int = 480, camera: str | None = None, shadows: bool = False,
+                     report=None) -> Path:
     """Write the video of ``rec`` to ``out`` (``.mp4``, H.264) atomically; the path.
 
+    ``report(line)``: progress (frames done, elapsed, ETA) every :data:`PROGRESS_EVERY` s.
     Raises :class:`RenderError` (no GL backend, no ``[video]`` extra, a bad camera or size).
     """
     quiet_mujoco()
@@ -582,10 +590,18 @@ def render_recording(rec: Recording, out: str | Path, *, fps: float = 30.0, widt
                                     pixelformat="yuv420p", macro_block_size=2, quality=7,
                                     ffmpeg_log_level="error",
                                     output_params=["-movflags", "+faststart"])
+        total = len(frame_rows(rec["t"], fps, float(rec.metadata["control_dt"])))
+        t0 = last = time.perf_counter()
         try:
-            for frame in frames(rec, fps=fps, width=width, height=height, camera=camera,
-                                shadows=shadows):
+            for i, frame in enumerate(frames(rec, fps=fps, width=width, height=height,
+                                             camera=camera, shadows=shadows), 1):
                 writer.append_data(frame)
+                now = time.perf_counter()
+                if report is not None and now - last >= PROGRESS_EVERY and i < total:
+                    last = now
+                    eta = (now - t0) / i * (total - i)
+                    report(f"[render] {out.name}: {i}/{total} frames, {now - t0:.0f} s elapsed, "
+                           f"ETA {eta:.0f} s")
         finally:
             writer.close()
         os.replace(tmp, out)
@@ -599,11 +615,16 @@ def render_folder(folder: str | Path, **options) -> list[Path]:
     """Render every recording ``folder/*.npz`` to ``folder/<name>.mp4``; the videos.
 
     ``options``: those of :func:`render_recording` (``fps``, ``width``, ``height``,
-    ``camera``, ``shadows``). Raises :class:`RenderError`.
+    ``camera``, ``shadows``, ``report``: also a line per finished video). Raises
+    :class:`RenderError`.
     """
     videos = []
-    for path in sorted(Path(folder).glob("*.npz")):
+    paths = sorted(Path(folder).glob("*.npz"))
+    report = options.get("report")
+    for k, path in enumerate(paths, 1):
         videos.append(render_recording(_load(path), path.with_suffix(".mp4"), **options))
+        if report is not None:
+            report(f"[render {k}/{len(paths)}] {videos[-1]}")
     return videos
 
 
@@ -705,7 +726,8 @@ def render_command(args: argparse.Namespace) -> int:
     try:
         out = args.out or args.recording.with_suffix(".mp4")
         render_recording(_load(args.recording), out, fps=args.fps, width=args.width,
-                         height=args.height, camera=args.camera, shadows=args.shadows)
+                         height=args.height, camera=args.camera, shadows=args.shadows,
+                         report=lambda line: print(line, file=sys.stderr, flush=True))
     except (RenderError, SpecError) as err:
         print(f"afc-mj: error: {err}", file=sys.stderr)
         return 2

@@ -31,7 +31,9 @@ part                  length      meaning
 Action: ``tau``, one entry per actuator (N m or N), in ``[-bound, bound]``: the actuators'
 ``ctrlrange`` when every one is limited in the MJCF, else ``torque_bound`` (default
 :data:`TORQUE_BOUND` = 200 N m, above the peak torques of the paper's runs after start-up,
-e.g. 39 N m in Case 2). Actions outside the box are clipped to it.
+e.g. 39 N m in Case 2). Actions outside the box are clipped to it; an action of another
+shape than ``action_space.shape`` (no broadcasting) or with a non-finite entry raises
+``ValueError`` naming the expected shape.
 
 Reward after each step, from the new observation::
 
@@ -42,7 +44,9 @@ lambda units, only for tasks with a ``lambda_d``, i.e. holonomic plants).
 
 Episodes end by truncation at the task's duration (or ``duration``), and by termination
 when the plant reports a fault (``info["fault"]``: cause, time, detail; the plant's
-checks: MuJoCo warnings, non-finite state, singular partition, lost contact).
+checks: MuJoCo warnings, non-finite state, singular partition, lost contact). After either,
+``step`` raises ``RuntimeError`` until ``reset()`` (Gymnasium's rule: an ended episode is
+not stepped).
 
 Nothing is random: the initial state is the task's, and ``reset(seed=...)`` only seeds
 ``self.np_random`` (unused), so every rollout of the same actions is bit-identical.
@@ -130,6 +134,7 @@ class ConstrainedEnv(gym.Env):
         self._ghost = None
         self.last_observation: Observation | None = None
         self._steps = 0
+        self._ended = False
         self._fault = None
 
     def _action_bounds(self, bound: float) -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +152,7 @@ class ConstrainedEnv(gym.Env):
         super().reset(seed=seed)
         self.last_observation = self.plant.reset(self.task)
         self._steps = 0
+        self._ended = False
         self._fault = None
         self._ghost = None
         if self._painter is not None:
@@ -163,8 +169,10 @@ class ConstrainedEnv(gym.Env):
     def step(self, action):
         if self.last_observation is None:
             raise RuntimeError("call reset() before step()")
-        tau = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low,
-                      self.action_space.high)
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated); call reset() "
+                               "before step()")
+        tau = self._action(action)
         obs = self.last_observation
         for _ in range(self.frame_skip):
             t = obs.t
@@ -179,6 +187,7 @@ class ConstrainedEnv(gym.Env):
         self._steps += 1
         terminated = self._fault is not None
         truncated = not terminated and self._steps >= self.max_steps
+        self._ended = terminated or truncated
         return self._vector(obs), self._reward(obs), terminated, truncated, self._info(obs)
 
     def render(self):
@@ -206,6 +215,23 @@ class ConstrainedEnv(gym.Env):
             self._painter = None
 
     # --- pieces ----------------------------------------------------------------------
+
+    def _action(self, action) -> np.ndarray:
+        """``action`` as torques clipped to the box; ValueError naming the expected shape
+        (no broadcasting: a scalar for a 2-actuator plant is refused) or a non-finite entry."""
+        shape = self.action_space.shape
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action: expected an array of shape {shape} (one torque per "
+                             f"actuator: {', '.join(self.plant_spec.actuators)}), got "
+                             f"{type(action).__name__}") from None
+        if a.shape != shape:
+            raise ValueError(f"action: expected shape {shape} (one torque per actuator: "
+                             f"{', '.join(self.plant_spec.actuators)}), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: expected finite torques, got {a.tolist()}")
+        return np.clip(a, self.action_space.low, self.action_space.high)
 
     def _advance_ghost(self, obs: Observation, nxt: Observation) -> None:
         """Integrate the rolling plant's reference ghost over one control period."""

@@ -24,7 +24,7 @@ from ..physics.mjcf import bundled_plants, resolve_plant_file
 from ..report.metrics import run_metrics, write_table
 from ..specs.controller import LAWS, ControllerSpec
 from ..specs.errors import SpecError
-from ..specs.plant import PlantSpec
+from ..specs.plant import PlantSpec, check_timestep
 from ..specs.task import TaskSpec
 from ..specs.toml import load_controller, load_file, load_plant, load_task
 from .output import Manifest, run_hash
@@ -74,6 +74,8 @@ def check_plan(groups: list[tuple[str, list[RunSpec]]], out: Path, *, duration, 
     output folder, and the manifest's reuse policy; then the manifest says ``running``.
 
     ``groups`` are ``(folder name, runs)`` pairs (the runs of ``out/<folder name>``)."""
+    for plant in {id(r.plant): r.plant for _, runs in groups for r in runs}.values():
+        check_timestep(plant)
     preflight([r for _, runs in groups for r in runs], duration, engine)
     manifest = Manifest(out, overwrite=overwrite, command=command)
     manifest.plan([(f"{name}/{r.case}.npz", run_hash(r, duration, engine))
@@ -150,8 +152,9 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
     ``task``: a TOML file with a ``[task]`` table; default: the plant file's own ``[task]``,
     else the paper's task for the paper's plants (:data:`afc_mj.paper.PLANT_DEFAULTS`).
     ``controller``: a law name (``fuzzy``, ``pd``, ``regressor``), ``all`` (every law the
-    plant supports), or a TOML file with a ``[controller]`` table. A law name takes its
-    gains from the plant file's ``[controller]`` (or the paper's case).
+    plant supports), or a TOML file with a ``[controller]`` table; default: the law of the
+    plant file's ``[controller]`` (its ``law``, ``fuzzy`` when it names none), else fuzzy. A
+    law name takes its gains from the plant file's ``[controller]`` (or the paper's case).
     """
     quiet_mujoco()  # the Python API's way in: no MUJOCO_LOG.TXT in the working folder
     f = load_file(resolve_plant_file(plant))
@@ -168,7 +171,9 @@ def plant_specs(plant: str | Path, task: str | Path | None = None,
     else:
         raise SpecError(f"{f.path}: task: the plant file has no [task] table; give --task T.toml")
     base = f.controller or (default_case.controller if default_case else None)
-    choice = "fuzzy" if controller is None else str(controller)
+    # no --controller: the law the plant file's [controller] names (fuzzy when it names none)
+    choice = (f.controller.law if f.controller is not None else "fuzzy") if controller is None \
+        else str(controller)
     if is_path(choice):
         return p, t, [load_controller(choice)]
     if choice != "all" and choice not in LAWS:

@@ -92,6 +92,11 @@ class ControllerSpec:
         return self.name or self.law
 
 
+# Fuzzy sets on one input at most (the rule-count limit of afc_mj.control.build refuses
+# most partitions far below it; this one keeps a count from reaching numpy as a size).
+MAX_SETS = 1_000_000
+
+
 def _check(c: ControllerSpec) -> None:
     src = c.source
     if c.law not in LAWS:
@@ -121,6 +126,9 @@ def _check(c: ControllerSpec) -> None:
         v = getattr(p, fld)
         if isinstance(v, bool) or not isinstance(v, int) or v < 2:
             raise spec_error(src, f"controller.partition.{fld}", f"needs an integer >= 2, got {v!r}")
+        if v > MAX_SETS:
+            raise spec_error(src, f"controller.partition.{fld}", f"{v} sets is beyond the limit "
+                             f"of {MAX_SETS:,} per input")
     for side, sets in (("position", p.position), ("velocity", p.velocity)):
         for name, s in sets:
             where = f"controller.partition.{side}.{name}"
@@ -130,3 +138,6 @@ def _check(c: ControllerSpec) -> None:
             if s.count is not None and (isinstance(s.count, bool) or not isinstance(s.count, int)
                                         or s.count < 2):
                 raise spec_error(src, f"{where}.count", f"needs an integer >= 2, got {s.count!r}")
+            if s.count is not None and s.count > MAX_SETS:
+                raise spec_error(src, f"{where}.count", f"{s.count} sets is beyond the limit of "
+                                 f"{MAX_SETS:,} per input")

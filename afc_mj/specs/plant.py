@@ -144,3 +144,21 @@ def _check(p: PlantSpec) -> None:
         if len(p.actuators) != k:
             raise spec_error(src, "plant.actuators", f"AN2 needs one actuator per free "
                              f"coordinate: {k} free, {len(p.actuators)} actuators")
+
+
+def check_timestep(p: PlantSpec) -> None:
+    """The MJCF's ``<option timestep>`` is a positive, finite number of seconds, checked
+    before the plant is built (the control period is a multiple of it). Compiles the model;
+    a model that does not compile is left to the build, which names MuJoCo's error."""
+    import math
+
+    import mujoco
+
+    try:
+        model = mujoco.MjModel.from_xml_path(str(p.mjcf))
+    except (ValueError, OSError):
+        return
+    dt = float(model.opt.timestep)
+    if not (math.isfinite(dt) and dt > 0):
+        raise spec_error(str(p.mjcf), "option timestep", f"must be a positive number of seconds, "
+                         f"got {dt:g}")

@@ -110,10 +110,28 @@ class TaskSpec:
         return self.disturbance.period if self.window is None else self.window
 
 
+# Largest magnitude of a task value, and of the reference's velocity and acceleration:
+# MuJoCo's mjMAXVAL (1e10), beyond which it rejects a state or a control as "huge".
+MAX_VALUE = 1e10
+MAX_DELAY = 1_000_000  # control steps (the delay line holds one observation per step)
+MAX_SEED = 2**63 - 1  # seeds fit in int64
+
+
 def _finite(values, src: str, where: str) -> None:
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise spec_error(src, where, f"expected finite numbers, got {v!r}")
+        if abs(v) > MAX_VALUE:
+            raise spec_error(src, where, f"{v:g} exceeds {MAX_VALUE:g} in magnitude (MuJoCo's "
+                             "mjMAXVAL: it rejects larger states and controls)")
+
+
+def _sinusoid(a: float, w: float, src: str, where: str, what: str) -> None:
+    """``a sin(w t)``: its velocity ``a w`` and acceleration ``a w^2`` stay within MAX_VALUE."""
+    for name, v in (("a velocity", abs(a) * abs(w)), ("an acceleration", abs(a) * w * w)):
+        if not v <= MAX_VALUE:  # inf or above
+            raise spec_error(src, where, f"{what} gives {name} of {v:.3g}, above {MAX_VALUE:g} "
+                             "(MuJoCo's mjMAXVAL); lower the amplitude or omega")
 
 
 def _check(t: TaskSpec) -> None:
@@ -129,6 +147,8 @@ def _check(t: TaskSpec) -> None:
             raise spec_error(src, f"task.reference.{fld}", f"needs {k} values (as amplitude), "
                              f"got {len(vals)}")
         _finite(vals, src, f"task.reference.{fld}")
+    for i, (a, w) in enumerate(zip(r.amplitude, r.omega, strict=True)):
+        _sinusoid(a, w, src, "task.reference.omega", f"amplitude[{i}] = {a:g} with omega[{i}] = {w:g}")
     d = t.disturbance
     if len(d.high) != len(d.low):
         raise spec_error(src, "task.disturbance.low", f"needs as many values as high "
@@ -140,6 +160,8 @@ def _check(t: TaskSpec) -> None:
     if t.lambda_d is not None:
         _finite(t.lambda_d, src, "task.lambda_d")
     _finite((t.surface.amplitude, t.surface.omega), src, "task.surface")
+    _sinusoid(t.surface.amplitude, t.surface.omega, src, "task.surface.omega",
+              f"amplitude {t.surface.amplitude:g} with omega {t.surface.omega:g}")
     for fld in ("q", "qd"):
         vals = getattr(t.initial, fld)
         if vals is not None:
@@ -159,11 +181,16 @@ def _check(t: TaskSpec) -> None:
         v = getattr(n, fld)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
             raise spec_error(src, f"task.noise.{fld}", f"must be a standard deviation >= 0, got {v!r}")
-    if isinstance(n.seed, bool) or not isinstance(n.seed, int) or n.seed < 0:
-        raise spec_error(src, "task.noise.seed", f"must be an integer >= 0, got {n.seed!r}")
+        if v > MAX_VALUE:
+            raise spec_error(src, f"task.noise.{fld}", f"{v:g} exceeds {MAX_VALUE:g}")
+    if isinstance(n.seed, bool) or not isinstance(n.seed, int) or not 0 <= n.seed <= MAX_SEED:
+        raise spec_error(src, "task.noise.seed", f"must be an integer in 0..2^63-1, got {n.seed!r}")
     if isinstance(t.delay, bool) or not isinstance(t.delay, int) or t.delay < 0:
         raise spec_error(src, "task.delay", f"must be an integer number of control steps >= 0, "
                          f"got {t.delay!r}")
+    if t.delay > MAX_DELAY:
+        raise spec_error(src, "task.delay", f"{t.delay} control steps is beyond the limit of "
+                         f"{MAX_DELAY:,} (the delay line holds one observation per step)")
     lim = t.torque_limit
     if isinstance(lim, str):
         if lim != "mjcf":

@@ -18,6 +18,7 @@ from ..physics.build import build_plant
 from ..run import loop
 from ..run.runs import simulate
 from ..specs.errors import SpecError
+from ..specs.plant import check_timestep
 from ..specs.task import check_against_plant
 from .results import Store
 from .runner import Chunk, Dask, Executor, InProcess, LocalProcesses, auto_chunk, batched_available, chunks
@@ -48,7 +49,8 @@ def check_study_size(study: Study) -> None:
     """Refuse a study of more than :data:`MAX_STUDY_RUNS` runs before it is expanded."""
     if study.size > MAX_STUDY_RUNS:
         grid = " x ".join(str(len(a.values)) for a in study.axes) or "no grid"
-        raise study.err("grid", f"the study has {study.size:.3g} runs ({len(study.controllers)} "
+        where = "grid" if study.axes else "study.samples"
+        raise study.err(where, f"the study has {study.size:.3g} runs ({len(study.controllers)} "
                         f"controller(s) x grid {grid} x {study.samples} sample(s)); the limit is "
                         f"{MAX_STUDY_RUNS:,} (expanding it alone would need about "
                         f"{study.size * 4e3 / 1024**3:.3g} GiB of memory): split the study or "
@@ -73,6 +75,7 @@ def preflight(study: Study, runs: Sequence[StudyRun], duration: float | None = N
         try:
             check_size(spec, duration)
             check_against_plant(spec.task, spec.plant)
+            check_timestep(spec.plant)
             plant = build_plant(spec.plant)
             build_controller(plant, spec.task, spec.controller, engine="reference")
             if r.controller not in seen_ctrl:

@@ -285,12 +285,26 @@ class LocalProcesses(Executor):
         self.pool.shutdown(wait=not getattr(self, "cancelled", False))
 
 
-class Dask(Executor):
-    """The chunks on a Dask distributed cluster: ``client`` (a ``distributed.Client``)."""
+# With no Dask worker connected, a study says so on stderr after NO_WORKER_WARN seconds and
+# stops (WorkerDied, exit status 1; rerun to finish) after NO_WORKER_LIMIT seconds.
+NO_WORKER_WARN = 30.0
+NO_WORKER_LIMIT = 600.0
 
-    def __init__(self, client, own: list | None = None):
+
+class Dask(Executor):
+    """The chunks on a Dask distributed cluster: ``client`` (a ``distributed.Client``).
+
+    While chunks are pending and no worker is connected, it waits for one to (re)join: a line
+    on stderr after ``warn_after`` s, :class:`WorkerDied` after ``give_up_after`` s
+    (:data:`NO_WORKER_WARN`, :data:`NO_WORKER_LIMIT`)."""
+
+    poll = 1.0  # s between checks of the cluster while waiting
+
+    def __init__(self, client, own: list | None = None, *, warn_after: float = NO_WORKER_WARN,
+                 give_up_after: float = NO_WORKER_LIMIT):
         self.client = client
         self.own = own or []  # cluster objects this executor made and closes
+        self.warn_after, self.give_up_after = warn_after, give_up_after
         try:
             threads = sum(client.nthreads().values())
         except Exception:  # noqa: BLE001
@@ -325,11 +339,39 @@ class Dask(Executor):
         first = c.runs[0][0] if c.runs else "empty"
         return self.client.submit(run_chunk, c, key=f"afc-mj-chunk-{first}-{len(c.runs)}", pure=False)
 
+    def _workers(self) -> int:
+        try:
+            return len(self.client.nthreads())
+        except Exception:  # noqa: BLE001 (the scheduler is gone too: no worker)
+            return 0
+
     def wait(self, pending):
+        import sys
+
         import distributed
 
-        res = distributed.wait(list(pending), return_when="FIRST_COMPLETED")
-        return set(res.done), set(res.not_done)
+        lost_since, warned = None, False
+        while True:
+            try:
+                res = distributed.wait(list(pending), timeout=self.poll, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                res = None
+            if res is not None and res.done:
+                return set(res.done), set(res.not_done)
+            if self._workers():
+                lost_since, warned = None, False
+                continue
+            now = time.monotonic()
+            lost_since = now if lost_since is None else lost_since
+            if not warned and now - lost_since >= self.warn_after:
+                warned = True
+                print(f"afc-mj: no Dask worker connected for {now - lost_since:.3g} s; waiting up "
+                      f"to {self.give_up_after:g} s for one to join ({len(pending)} chunk(s) "
+                      "pending; finished runs are kept)", file=sys.stderr, flush=True)
+            if now - lost_since >= self.give_up_after:
+                raise WorkerDied(f"no Dask worker connected for {self.give_up_after:g} s; "
+                                 f"{len(pending)} chunk(s) not run: start workers and rerun the "
+                                 "same command to finish")
 
     def result(self, fut):
         return fut.result()

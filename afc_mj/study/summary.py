@@ -192,6 +192,43 @@ def _fits(study: Study, gs: list[dict], metrics: list[str]) -> dict:
     return out
 
 
+def coordinate_units(study: Study) -> dict[str, str]:
+    """Unit of each coordinate of the study's plant, by joint name: ``rad`` (hinge) or ``m``
+    (slide), from its MJCF ({} when the model cannot be read)."""
+    try:
+        import mujoco
+
+        model = mujoco.MjModel.from_xml_path(str(study.plant.mjcf))
+    except Exception:  # noqa: BLE001 (a figure's label is not worth an error)
+        return {}
+    out = {}
+    for name in study.plant.joints:
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if j >= 0:
+            out[name] = "m" if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else "rad"
+    return out
+
+
+def metric_unit(metric: str, units: dict[str, str], study: Study | None = None) -> str:
+    """The unit of a results column (``rms_err_q1_last``: q1's, ``failure_rate``: 1), or ""."""
+    if metric == "failure_rate":
+        return "1"
+    m = re.fullmatch(r"(?:rms|max)_err_(.+?)(?:_last)?", metric)
+    if m and m.group(1) in units:
+        return units[m.group(1)]
+    if metric.startswith(("rms_force_err", "peak_lambda")) and study is not None:
+        c = study.plant.constraint
+        return "N" if getattr(c, "units", "mujoco") == "mujoco" else "lambda units"
+    if metric in ("max_slip", "rms_slip"):
+        return "m/s"
+    return ""
+
+
+def _label(metric: str, units: dict[str, str], study: Study) -> str:
+    unit = metric_unit(metric, units, study)
+    return f"{metric} ({unit})" if unit else metric
+
+
 def _figure_path(folder: Path, metric: str) -> Path:
     """``folder/<metric>.png``; a column name that is not a plain name (a joint named with a
     separator, say) has every other character replaced, so no figure lands outside ``folder``."""
@@ -221,6 +258,7 @@ def _lines(study, gs, metrics, folder, fits, ctrls, plt, save):
     from ..report.plotting import COLORS
 
     xa = _x_axis(study)
+    units = coordinate_units(study)
     out = []
     many = study.samples > 1
     show_fail = any(g["failed"] for g in gs)
@@ -250,22 +288,61 @@ def _lines(study, gs, metrics, folder, fits, ctrls, plt, save):
                 ax.plot(xx, c / (1 + xx), "--", color="k", lw=1.0,
                         label=f"{c:.3g} / (1 + {xa})" + (f" ({ctrl})" if len(ctrls) > 1 else ""))
         ax.set_xlabel(xa)
-        ax.set_ylabel(m)
+        ax.set_ylabel(_label(m, units, study))
         if study.summary.xscale != "linear":
             ax.set_xscale(study.summary.xscale, **({"linthresh": 1.0} if study.summary.xscale == "symlog"
                                                    else {}))
+            if study.summary.xscale == "symlog":
+                _nonnegative_symlog_x(ax, _numeric([g[xa] for g in gs]))
         if study.summary.yscale != "linear" and m != "failure_rate":
             ax.set_yscale(study.summary.yscale)
+            _readable_log_axis(ax, study.summary.yscale)
         ax.set_title(f"{study.name}: {m} vs {xa}")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
         out.append(save(fig, _figure_path(folder, m)))
     return out
 
 
+def _readable_log_axis(ax, scale: str) -> None:
+    """A log y axis whose values span less than a decade (they barely change) gets no major
+    tick from matplotlib, and autoscaling puts the extreme points on the frame: set the
+    limits from the data with a margin of 10 % of the span (in log space; 2 % of the value
+    at least), and four labelled ticks across it."""
+    if scale != "log":
+        return
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator
+
+    ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()]
+    y = np.concatenate(ys) if ys else np.array([])
+    y = y[np.isfinite(y) & (y > 0)]
+    if not y.size or y.max() / y.min() >= 10:
+        return
+    lo, hi = np.log10(y.min()), np.log10(y.max())
+    pad = max(0.1 * (hi - lo), np.log10(1.02))
+    ax.set_ylim(10 ** (lo - pad), 10 ** (hi + pad))
+    constant = hi - lo < 1e-9  # equal up to rounding: one tick
+    ticks = np.array([10 ** lo]) if constant else np.geomspace(10 ** lo, 10 ** hi, 4)
+    # enough significant digits that the ticks read apart (a relative span of 1e-5 needs 7)
+    span = (ticks[-1] - ticks[0]) / ticks[-1] if len(ticks) > 1 else 1.0
+    digits = 4 if constant else int(min(10, max(3, np.ceil(-np.log10(max(span / 3, 1e-10))) + 1)))
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.{digits}g}"))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def _nonnegative_symlog_x(ax, x: np.ndarray | None) -> None:
+    """A symlog x axis over values >= 0 starts just left of 0 (no negative tick)."""
+    if x is None or not x.size or np.nanmin(x) < 0:
+        return
+    ax.set_xlim(-0.15, float(np.nanmax(x)) * 1.3 if np.nanmax(x) > 0 else 1.0)
+
+
 def _heatmaps(study, gs, metrics, folder, ctrls, plt, save):
     ya, xa = study.axes[0], study.axes[1]
     if study.summary.x == ya.label:
         ya, xa = xa, ya
+    units = coordinate_units(study)
     out = []
     show_fail = any(g["failed"] for g in gs)
     for m in [*metrics, *(["failure_rate"] if show_fail else [])]:
@@ -298,8 +375,10 @@ def _heatmaps(study, gs, metrics, folder, ctrls, plt, save):
                 ax.set_ylabel(ya.label)
             ax.set_title(ctrl)
             ax.grid(False)
+        unit = metric_unit(m, units, study)
         fig.colorbar(im, ax=list(axs[0]), label=("failure rate" if m == "failure_rate"
-                                                 else f"{m} (mean)" if study.samples > 1 else m))
+                                                 else f"{m} (mean{', ' + unit if unit else ''})"
+                                                 if study.samples > 1 else _label(m, units, study)))
         fig.suptitle(f"{study.name}: {m}", y=1.04)
         out.append(save(fig, _figure_path(folder, m)))
     return out
@@ -309,15 +388,19 @@ def _boxes(study, gs, metrics, folder, ctrls, plt, save):
     out = []
     fig, axs = plt.subplots(1, len(metrics), figsize=(0.8 + 2.0 * len(ctrls) * len(metrics) / 1.5, 3.4),
                             squeeze=False)
+    units = coordinate_units(study)
     for ax, m in zip(axs[0], metrics, strict=True):
         data = [g["_values"][m] for g in gs]
         ax.boxplot(data, tick_labels=[g["controller"] for g in gs], whis=(5, 95), showfliers=True,
                    flierprops={"markersize": 2})
-        ax.set_ylabel(m)
+        ax.set_ylabel(_label(m, units, study))
         if study.summary.yscale != "linear":
             ax.set_yscale(study.summary.yscale)
+            _readable_log_axis(ax, study.summary.yscale)
         rates = [f"{g['failure_rate']:.0%}" for g in gs]
         ax.set_title(f"{m}\n(failed: {', '.join(rates)})", fontsize=8)
-    fig.suptitle(f"{study.name}: {study.samples} samples per controller (whiskers 5-95 %)", y=1.08)
+    ran = sorted({g["n"] for g in gs})  # the runs in the table (a --limit or --quick has fewer)
+    n = str(ran[0]) if len(ran) == 1 else f"{ran[0]}-{ran[-1]}"
+    fig.suptitle(f"{study.name}: {n} run(s) per controller (whiskers 5-95 %)", y=1.08)
     out.append(save(fig, folder / "boxes.png"))
     return out

@@ -53,7 +53,7 @@ from ..run import health, loop
 from ..run.recording import spec_json
 from ..specs.controller import ControllerSpec
 from ..specs.errors import SpecError
-from ..specs.plant import PlantSpec
+from ..specs.plant import PlantSpec, check_timestep
 from ..specs.task import NoiseSpec, SurfaceSpec, TaskSpec, check_against_plant
 from ..tasks import Task
 from . import scorecard
@@ -246,6 +246,7 @@ def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, s
         raise SpecError(f"{suite.path}: cells: the evaluation would make {total:.3g} runs (cells x "
                         f"draws x laws); the limit is {MAX_RUNS:,}: fewer draws, or --cells")
     for k, cell in enumerate(suite.cells):
+        task = plant = None
         try:
             if cell.draws > MAX_DRAWS:
                 raise SpecError(f"draws: {cell.draws:.3g} draws; the limit is {MAX_DRAWS:,} per cell")
@@ -257,9 +258,14 @@ def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, s
             key = json.dumps(spec_json(plants[0]), sort_keys=True, default=str)
             if key not in built:
                 built.add(key)
+                check_timestep(plants[0])
                 build_any(plants[0])
         except SpecError as err:
-            raise SpecError(f"{suite.path}: cell[{k}] ({cell.id}): {err}") from None
+            text = str(err)
+            for src in {str(x.source) for x in (task, plant) if x is not None}:
+                text = text.removeprefix(f"{src}: ")  # the field is the cell's, not the base file's
+            text = text.replace("use --duration", "use a duration of")
+            raise SpecError(f"{suite.path}: cell[{k}] ({cell.id}): {text}") from None
         laws = available_laws(plant)
         for label in laws_of(suite, ref):
             builtin = label in LAWS and (ref.builtin or label != ref.label)
@@ -453,6 +459,19 @@ def suite_file(suite: Suite) -> str:
         return str(suite.path)
 
 
+PROGRESS_EVERY = 10.0  # s between progress lines (runs done, elapsed, ETA) on stderr
+
+
+def _duration(seconds: float) -> str:
+    if not np.isfinite(seconds):
+        return "?"
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    if seconds < 3600:
+        return f"{int(seconds // 60)} min {int(seconds % 60):02d} s"
+    return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
+
+
 def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
              report: Reporter | None = None, timeout: float | None = RUN_TIMEOUT,
              planned: tuple[list[Job], dict] | None = None) -> dict[str, Any]:
@@ -472,10 +491,24 @@ def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
         report(f"[{suite.name}] {len(suite.cells)} cells, {len(jobs)} runs, {ref.label} and "
                f"{', '.join(laws[1:])}, {workers or os.cpu_count()} job(s)")
 
+    cost = {(j.cell, j.draw, j.label): j.cost for j in jobs}
+    total_cost = sum(cost.values()) or 1.0
+    progress = {"runs": 0, "cost": 0.0, "last": time.perf_counter()}
+
     def on_done(key, res, seconds):
         nonlocal cells_done
         k = key[0]
         finished[k] += 1
+        progress["runs"] += 1
+        progress["cost"] += cost.get(key, 0.0)
+        now = time.perf_counter()
+        if report and (now - progress["last"] >= PROGRESS_EVERY or progress["runs"] == 1):
+            progress["last"] = now
+            elapsed = now - t0
+            # ETA from the runs' planned costs (simulated seconds x plant factor), not their count
+            eta = elapsed * (total_cost - progress["cost"]) / max(progress["cost"], 1e-9)
+            report(f"[{suite.name}] {progress['runs']}/{len(jobs)} runs, {_duration(elapsed)} "
+                   f"elapsed, ETA {_duration(eta)}")
         if report and res.get("detail") and res["detail"] not in details:
             details.add(res["detail"])
             report(f"[{suite.name}] {suite.cells[k].id} {key[2]} draw {key[1]}: {res['status']}: "

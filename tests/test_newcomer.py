@@ -1,0 +1,102 @@
+"""What a newcomer trips on (issue 18, section 5): ``python -m afc_mj``, ``afc-mj list``
+showing every bundled thing, ``--plant FILE`` running the law its ``[controller]`` names,
+and docs/plants.md's field reference checked against the spec classes."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from afc_mj import cli
+from afc_mj.run.recording import Recording
+from afc_mj.specs import controller as C
+from afc_mj.specs import plant as P
+from afc_mj.specs import task as T
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_python_dash_m_afc_mj_is_the_cli():
+    done = subprocess.run([sys.executable, "-m", "afc_mj", "--version"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("afc-mj "), done
+    done = subprocess.run([sys.executable, "-m", "afc_mj", "run"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2 and done.stderr.startswith("afc-mj: error: "), done
+
+
+def test_list_shows_every_bundled_plant_study_and_suite(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    listed = {ln.split()[0] for ln in out.splitlines() if ln.startswith("  ") and ln.split()}
+    plants = {p.stem for p in (ROOT / "models").rglob("*.toml")}
+    studies = {p.stem for p in (ROOT / "studies").glob("*.toml")}
+    suites = {p.stem for p in (ROOT / "suites").glob("*.toml")}
+    assert {"arm_ring", "k_lambda", "v1"} <= plants | studies | suites  # the folders were found
+    assert plants | studies | suites <= listed, (plants | studies | suites) - listed
+
+
+def test_plant_file_runs_the_law_its_controller_table_names(tmp_path, capsys):
+    text = (ROOT / "models" / "three_link_arm" / "three_link_arm.toml").read_text()
+    assert text.count('law = "fuzzy"') == 1
+    folder = ROOT / "models" / "three_link_arm"
+    text = text.replace('law = "fuzzy"', 'law = "pd"').replace('mjcf = "', f'mjcf = "{folder}/')
+    (tmp_path / "p.toml").write_text(text)
+    out = tmp_path / "out"
+    assert cli.main(["run", "--plant", str(tmp_path / "p.toml"), "--out", str(out), "--duration",
+                     "0.02", "--no-plots", "--jobs", "1"]) == 0
+    files = sorted(p.name for p in (out / "three_link_arm").glob("*.npz"))
+    assert files == ["pd.npz"]
+    assert Recording.load(out / "three_link_arm" / "pd.npz").metadata["law"] == "pd"
+
+
+# ----------------------------------------------------------------------------- field reference
+
+# The TOML table each spec class is, and the fields that are tables of their own (or not in
+# a file: ``source``), with the TOML names of the fields that are named otherwise.
+TABLES = [
+    (P.PlantSpec, "plant", {"constraint", "scale", "source"}, {}),
+    (P.HolonomicConstraint, "plant.constraint", set(), {}),
+    (P.RollingConstraint, "plant.contacts", set(), {"contacts": "pairs"}),
+    (T.TaskSpec, "task", {"reference", "disturbance", "surface", "initial", "noise", "source"}, {}),
+    (T.ReferenceSpec, "task.reference", set(), {}),
+    (T.DisturbanceSpec, "task.disturbance", set(), {}),
+    (T.SurfaceSpec, "task.surface", set(), {}),
+    (T.InitialState, "task.initial", set(), {}),
+    (T.NoiseSpec, "task.noise", set(), {}),
+    (C.ControllerSpec, "controller", {"gains", "adaptation", "partition", "source"}, {}),
+    (C.Gains, "controller.gains", set(), {}),
+    (C.AdaptationSpec, "controller.adaptation", set(), {}),
+    (C.PartitionSpec, "controller.partition", {"position", "velocity"}, {}),
+    (C.SetsSpec, "controller.partition", set(), {"memberships": "sets"}),
+]
+
+
+def _documented() -> dict[str, set[str]]:
+    doc = (ROOT / "docs" / "plants.md").read_text()
+    field_by_field = doc.split("## Field by field", 1)[1].split("\n## ", 1)[0]
+    out: dict[str, set[str]] = {}
+    for m in re.finditer(r"^### `\[([a-z_.]+)\]`[^\n]*\n(.*?)(?=^### |\Z)", field_by_field, re.S | re.M):
+        out.setdefault(m.group(1), set()).update(re.findall(r"^\| `([a-z0-9_]+)` \|", m.group(2), re.M))
+    return out
+
+
+@pytest.mark.parametrize("cls,table,skip,renamed", TABLES, ids=[f"{t[1]}:{t[0].__name__}" for t in TABLES])
+def test_every_spec_field_is_in_the_field_reference(cls, table, skip, renamed):
+    documented = _documented()
+    assert table in documented, f"docs/plants.md has no section [{table}]"
+    fields = {renamed.get(f.name, f.name) for f in dataclasses.fields(cls) if f.name not in skip}
+    assert fields <= documented[table], f"[{table}] lacks {sorted(fields - documented[table])}"
+
+
+def test_every_sub_table_has_its_section():
+    documented = _documented()
+    for cls, table, skip, _ in TABLES:
+        for f in dataclasses.fields(cls):
+            if f.name in skip and f.name not in ("source", "position", "velocity", "constraint"):
+                assert f"{table}.{f.name}" in documented, f"no section [{table}.{f.name}]"

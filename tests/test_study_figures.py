@@ -1,0 +1,87 @@
+"""Study figures a reader can read (issue 18, section 4): units on the axes, a log axis over
+values that barely change still has labelled ticks and its points inside the frame, a
+symlog axis over values >= 0 has no negative tick, and the box plot's title counts the runs
+that are in the table (not the study's nominal samples)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from afc_mj.study import summary  # noqa: E402
+from afc_mj.study.cli_study import bundled_studies  # noqa: E402
+from afc_mj.study.spec import load_study  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def k_lambda():
+    return load_study(bundled_studies()["k_lambda"])  # arm_circle: two hinges q1, q2
+
+
+def test_units_of_the_columns(k_lambda, tmp_path):
+    units = summary.coordinate_units(k_lambda)
+    assert units == {"q1": "rad", "q2": "rad"}  # models/arm_circle.xml: hinge joints
+    assert summary.metric_unit("rms_err_q1_last", units) == "rad"
+    assert summary.metric_unit("max_err_q2", units) == "rad"
+    assert summary.metric_unit("failure_rate", units) == "1"
+    # arm_circle's lambda is the paper's multiplier of phi = l^2 - r^2, not newtons
+    assert summary.metric_unit("rms_force_err_last", units, k_lambda) == "lambda units"
+    # the wheel's x and y are slide joints (m), theta and phi hinges (rad)
+    wheel = tmp_path / "w.toml"
+    wheel.write_text('[study]\nname = "w"\nplant = "wheel"\ncontrollers = ["pd"]\n')
+    assert summary.coordinate_units(load_study(wheel)) == {"x": "m", "y": "m", "theta": "rad",
+                                                           "phi": "rad"}
+
+
+@pytest.mark.parametrize("values", [[0.2855, 0.2856, 0.28555], [0.3, 0.3, 0.3], [0.5, 1.2, 2.0]],
+                         ids=["barely-changing", "constant", "within-a-decade"])
+def test_a_log_axis_within_a_decade_has_labelled_ticks_and_room(values):
+    fig, ax = plt.subplots()
+    ax.plot([1, 2, 3], values, "o-")
+    ax.set_yscale("log")
+    summary._readable_log_axis(ax, "log")
+    fig.canvas.draw()
+    lo, hi = ax.get_ylim()
+    assert lo < min(values) and max(values) < hi  # no point on the frame
+    labels = [t.get_text() for t in ax.get_yticklabels() if lo <= t.get_position()[1] <= hi]
+    assert labels and all(labels)
+    assert len(set(labels)) == len(labels)  # ticks read apart
+    plt.close(fig)
+
+
+def test_a_symlog_axis_over_nonnegative_values_has_no_negative_tick():
+    fig, ax = plt.subplots()
+    x = np.array([0.0, 0.5, 1, 2, 5, 10, 20, 40, 80, 160])
+    ax.plot(x, np.ones_like(x))
+    ax.set_xscale("symlog", linthresh=1.0)
+    summary._nonnegative_symlog_x(ax, x)
+    fig.canvas.draw()
+    lo, hi = ax.get_xlim()
+    assert -1 < lo < 0 and hi > 160
+    assert all(t >= 0 for t in ax.get_xticks() if lo <= t <= hi)
+    plt.close(fig)
+
+
+def test_box_plot_title_counts_the_runs_in_the_table(tmp_path):
+    path = tmp_path / "mc.toml"
+    path.write_text('[study]\nname = "mc"\nplant = "wheel"\ncontrollers = ["pd"]\nsamples = 350\n'
+                    '[[draw]]\npaths = ["controller.gains.p"]\nuniform = [1.0, 2.0]\n')
+    study = load_study(path)
+    rows = [{"group": "pd", "controller": "pd", "status": "complete", "rms_err_theta_last": str(v)}
+            for v in (0.1, 0.2, 0.3)]  # 3 of the 350 runs are in the table (a --limit)
+    titles = []
+
+    def save(fig, p):
+        titles.append(fig._suptitle.get_text())
+        plt.close(fig)
+        return p
+
+    gs = summary.groups(study, rows)
+    with plt.rc_context():
+        summary._boxes(study, gs, ["rms_err_theta_last"], tmp_path, ["pd"], plt, save)
+    assert titles == ["mc: 3 run(s) per controller (whiskers 5-95 %)"]
