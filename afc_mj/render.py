@@ -20,14 +20,14 @@ frame shows, at the rows nearest to ``t = i / fps``:
   ``phi = l^2 - r^2`` in Example 1, and the same force in N) and the arrows' common scale:
   ``ARROW_FRACTION`` of the model's extent stands for the 95th percentile of the run's
   force magnitudes (longer arrows are clipped at twice that; their labels keep the value);
-* the reference as a translucent blue ghost, a little fatter than the plant and a little
+* the reference as a translucent cyan ghost, a little fatter than the plant and a little
   behind it (a halo while the plant tracks, a separate figure where it does not): the plant
   posed with its free coordinates at ``q_ref``. For a holonomic plant the dependent
   coordinates are solved onto the model's (nominal) constraint, so on a perturbed surface
   the ghost stays on the drawn circle while the plant follows the moving one; for a rolling
   plant they are integrated along the reference (``qd = R(q) zd_ref``, explicit Euler at
   the control period from the initial state), and the paths travelled by the plant (red)
-  and the ghost (blue) are drawn on the ground.
+  and the ghost (cyan) are drawn on the ground.
 
 Rendering is headless: :func:`gl_backend` picks EGL, else OSMesa (``MUJOCO_GL`` when set),
 probing each in a subprocess first, so a broken driver gives a one-line error instead of a
@@ -64,11 +64,12 @@ from .specs.plant import HolonomicConstraint, PlantSpec, RollingConstraint
 # Arrow length of the reference force, as a fraction of model.stat.extent: arms (the arrow
 # sits on the circle, inside the view) and rolling plants (seen from farther away).
 ARROW_FRACTION = {"holonomic": 0.2, "nonholonomic": 0.5}
-GHOST_RGBA = (0.3, 0.75, 1.0, 0.5)  # translucent blue
+# translucent cyan: apart from every bundled plant's colours (the diff-drive robot is blue)
+GHOST_RGBA = (0.05, 0.9, 0.8, 0.5)
 GHOST_RADIUS = 2.5  # ghost capsules (rods) are this much thicker than the plant's
 GHOST_SCALE = 1.06  # and its other geoms this much larger, so a tracking plant shows a halo
 ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
-PATH_RGBA = {"plant": (0.9, 0.2, 0.2, 1.0), "reference": (0.25, 0.7, 1.0, 1.0)}
+PATH_RGBA = {"plant": (0.9, 0.2, 0.2, 1.0), "reference": (0.05, 0.8, 0.7, 1.0)}
 CAPTION_LINE_PX = 16  # caption line spacing, pixels (MuJoCo's font at scale 100)
 MAX_PATH_POINTS = 400  # points per drawn path (older points are thinned)
 _BACKENDS = ("egl", "osmesa")
@@ -541,7 +542,7 @@ def frames(rec: Recording, *, fps: float = 30.0, width: int = 640, height: int =
         for i, k in enumerate(rows):
             yield painter.render(rec["qpos"][k], forces=None if forces is None else forces[k],
                                  labels=labels[k], ghost_qpos=ghosts[i],
-                                 text=[f"{name} t = {t[k]:.2f} s{scale} | blue: reference", lines[k]])
+                                 text=[f"{name} t = {t[k]:.2f} s{scale} | cyan: reference", lines[k]])
     finally:
         painter.close()
 

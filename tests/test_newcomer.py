@@ -100,3 +100,51 @@ def test_every_sub_table_has_its_section():
         for f in dataclasses.fields(cls):
             if f.name in skip and f.name not in ("source", "position", "velocity", "constraint"):
                 assert f"{table}.{f.name}" in documented, f"no section [{table}.{f.name}]"
+
+
+# ----------------------------------------------------------------------------- what a user sees
+
+
+def test_env_render_draws_labelled_lambda_arrows():
+    """``env.render()`` passes no labels; each arrow is then labelled with its magnitude (the
+    README says the environment draws the lambda arrows)."""
+    pytest.importorskip("gymnasium")
+    import mujoco
+    import numpy as np
+
+    from afc_mj.envs import ConstrainedEnv
+    from afc_mj.render import RenderError
+    from afc_mj.run.commands import plant_specs
+
+    plant, task, _ = plant_specs("wheel")
+    env = ConstrainedEnv(plant, task, render_mode="rgb_array", width=160, height=120)
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros(2))
+    try:
+        frame = env.render()
+    except RenderError as err:
+        pytest.skip(str(err))
+    scene = env._painter.renderer.scene
+    labels = [scene.geoms[i].label for i in range(scene.ngeom)
+              if scene.geoms[i].type == mujoco.mjtGeom.mjGEOM_LABEL]
+    arrows = sum(scene.geoms[i].type == mujoco.mjtGeom.mjGEOM_ARROW for i in range(scene.ngeom))
+    env.close()
+    assert frame.shape == (120, 160, 3)
+    assert arrows >= 1 and any(lab.endswith(" N") for lab in labels), labels
+
+
+def test_study_and_evaluate_folders_have_a_report_page(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nname = "s"\nplant = "wheel"\ncontrollers = ["pd"]\nduration = 0.05\n'
+                     'engine = "reference"\n')
+    assert cli.main(["study", str(study), "--out", str(tmp_path / "st"), "--workers", "1",
+                     "--no-progress"]) == 0
+    assert cli.main(["evaluate", "pd", "--quick", "--cells", "wheel/nominal", "--out",
+                     str(tmp_path / "ev"), "--jobs", "1"]) == 0
+    for name, figure in (("st", "figures/"), ("ev", "scorecard.png")):
+        index = (tmp_path / name / "index.html").read_text()
+        assert (tmp_path / name / "report.md").is_file() and figure in index, name
+    # a rerun of the study resumes in the folder it wrote (its report page is its own)
+    assert cli.main(["study", str(study), "--out", str(tmp_path / "st"), "--workers", "1",
+                     "--no-progress"]) == 0

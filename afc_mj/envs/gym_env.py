@@ -207,7 +207,7 @@ class ConstrainedEnv(gym.Env):
             forces = obs.lam
             ghost = self._ghost[1] if self._ghost is not None else None
         return painter.render(qpos, forces=np.nan_to_num(forces), ghost_qpos=ghost,
-                              text=f"{self.plant_spec.name} t = {obs.t:.2f} s | blue: reference")
+                              text=f"{self.plant_spec.name} t = {obs.t:.2f} s | cyan: reference")
 
     def close(self):
         if self._painter is not None:

@@ -272,6 +272,9 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
     from .summary import write_summary
 
     write_summary(study, table, store.out, figures=plots)
+    from ..report.page import write_report
+
+    write_report(store.out, title=f"afc_mj study {study.name}")
     return StudyResult(store.out, table, len(runs), len(todo), reused, failed, time.perf_counter() - t0)
 
 

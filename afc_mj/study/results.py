@@ -8,6 +8,7 @@ Layout of ``--out DIR``::
     DIR/results.csv             every run of the study that has a row, in study order
     DIR/recordings/<id>.npz     with ``record = [...]``: the decimated arrays of each run
     DIR/summary.csv, .md, figures/   (afc_mj.study.summary)
+    DIR/index.html, report.md   the folder's report page (afc_mj.report.page)
 
 Every file is written under a temporary name and renamed (``afc_mj.files``). A chunk's
 recordings are written before its part file, so a run with a row has its recording. A run
@@ -49,7 +50,7 @@ RESULTS = "results.csv"
 PARTS = "parts"
 RECORDINGS = "recordings"
 OURS = {MANIFEST, RESULTS, PARTS, RECORDINGS, "study.toml", "summary.csv", "summary.md",
-        "figures"}
+        "figures", "index.html", "report.md"}
 
 
 def fmt(v: Any) -> str:

@@ -618,6 +618,9 @@ def evaluate_command(args: argparse.Namespace, report: Reporter | None = None) -
         doc = evaluate(suite, ref, workers=args.jobs, report=report, planned=planned,
                        timeout=getattr(args, "run_timeout", RUN_TIMEOUT))
         paths = scorecard.write(doc, args.out, plot=not args.no_plot)
+        from ..report.page import write_report
+
+        write_report(args.out, title=f"afc_mj scorecard: {ref.label} on {doc['suite']['version']}")
     except KeyboardInterrupt:
         print("afc-mj: interrupted by SIGINT; no scorecard written", file=sys.stderr)
         return 130
