@@ -236,6 +236,10 @@ def document(entries: list[dict], *, command: str, wall: float,
         "- \"vs finest\": |value - value at the run's finest timestep| / |value at the finest "
         f"timestep|. Converged: every tracking and force error at the plant's own timestep "
         f"within {TOLERANCE:.0%} of the finest timestep's (the slip is shown, not judged).",
+        "- Engines: the fused compiled loop (`afc_mj/run/fast.py`) at every timestep, but for "
+        "a plant with measured geometry (`three_link_arm`) at more than one substep, which the "
+        "fused loop does not take: there the reference loop runs the same compiled laws "
+        "(`afc_mj/run/runs.py`).",
         f"- Result: {'every plant converged' if ok else 'NOT every plant converged (marked over 2 %)'}.",
         "",
         *lines,
