@@ -85,3 +85,28 @@ def test_box_plot_title_counts_the_runs_in_the_table(tmp_path):
     with plt.rc_context():
         summary._boxes(study, gs, ["rms_err_theta_last"], tmp_path, ["pd"], plt, save)
     assert titles == ["mc: 3 run(s) per controller (whiskers 5-95 %)"]
+
+
+def test_figures_in_print_formats(tmp_path):
+    """``--format png,pdf,svg``: each figure in the three formats (by their magic bytes), the
+    PNG at the print resolution (300 dpi: pHYs of 11811 px/m)."""
+    import struct
+
+    from afc_mj import cli
+
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nname = "s"\nplant = "wheel"\ncontrollers = ["pd"]\nduration = 0.05\n'
+                     'engine = "reference"\n[grid]\ncontroller.gains.p = [1.0, 2.0]\n')
+    out = tmp_path / "out"
+    assert cli.main(["study", str(study), "--out", str(out), "--workers", "1", "--no-progress",
+                     "--format", "png,pdf,svg"]) == 0
+    pngs = sorted((out / "figures").glob("*.png"))
+    assert pngs
+    for png in pngs:
+        data = png.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        i = data.index(b"pHYs")
+        ppm_x, ppm_y, unit = struct.unpack(">IIB", data[i + 4:i + 13])
+        assert unit == 1 and abs(ppm_x - 300 / 0.0254) < 2 and ppm_x == ppm_y
+        assert png.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"
+        assert b"<svg" in png.with_suffix(".svg").read_bytes()[:2000]

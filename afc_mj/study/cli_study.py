@@ -1,4 +1,4 @@
-"""``afc-mj study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS] [--chunk K]``.
+"""``afc-mj study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS] [--chunk K] [--format F]``.
 
 :func:`add_study_parser` adds the subcommand to the main parser's subparsers and
 :func:`study_command` runs it; exit statuses as the main CLI: 0 every run complete (or
@@ -41,6 +41,16 @@ def resolve_study(text: str) -> Path:
     return found[text]
 
 
+def _formats(text: str) -> tuple[str, ...]:
+    from .summary import FORMATS
+
+    got = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    bad = [f for f in got if f not in FORMATS]
+    if not got or bad:
+        raise argparse.ArgumentTypeError(f"expected formats among {', '.join(FORMATS)}, got {text!r}")
+    return got
+
+
 def add_study_parser(subparsers) -> argparse.ArgumentParser:
     """Add ``study`` to the main parser's ``subparsers``; returns the new parser."""
     p = subparsers.add_parser(
@@ -65,6 +75,9 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="a scaled-down study: the study's [quick] limit and duration (default 6 runs of 1 s)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--format", type=_formats, default=("png",), metavar="F[,F]",
+                   help="figure formats, comma-separated, of png, pdf, svg (default: png; with "
+                        "pdf or svg the PNGs are drawn at 300 dpi for print)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or lines on stderr")
     p.add_argument("--overwrite", action="store_true",
                    help="discard the results in DIR (another study's, or files afc-mj did not write)")
@@ -97,7 +110,8 @@ def study_command(args: argparse.Namespace, argv: list[str] | None = None) -> in
         res = run_study(path, args.out, workers=args.workers, scheduler=args.scheduler,
                         chunk=args.chunk, limit=args.limit, duration=args.duration,
                         quick=args.quick, plots=not args.no_plots, overwrite=args.overwrite,
-                        progress=not args.no_progress, command=command)
+                        progress=not args.no_progress, command=command,
+                        formats=getattr(args, "format", ("png",)))
     except Interrupted as sig:
         print(f"afc-mj: interrupted by {sig.args[0]}; finished runs are kept, rerun the same "
               "command to finish", file=sys.stderr)

@@ -187,7 +187,8 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
               scheduler: str | None = None, client=None, chunk: int | None = None,
               limit: int | None = None, duration: float | None = None, quick: bool = False,
               plots: bool = True, overwrite: bool = False, progress: bool = True,
-              batched: bool = True, command: Sequence[str] = ()) -> StudyResult:
+              batched: bool = True, command: Sequence[str] = (),
+              formats: Sequence[str] = ("png",)) -> StudyResult:
     """Run ``study`` into ``out`` (see :mod:`afc_mj.study`).
 
     ``workers``: local processes (default: one per CPU; 1 runs in this process).
@@ -197,6 +198,7 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
     scaled-down study (the first ``limit`` runs spread over the groups, ``duration`` s each);
     ``quick`` takes both from the study's ``[quick]`` table. Results do not depend on
     workers, chunks or scheduler. Runs already in the folder are not run again.
+    ``formats``: the figures' formats (``png``, ``pdf``, ``svg``; the PNGs always).
     """
     t0 = time.perf_counter()
     quiet_mujoco()
@@ -271,7 +273,7 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
         store.finish(status, reason, total=len(runs), failed=failed)
     from .summary import write_summary
 
-    write_summary(study, table, store.out, figures=plots)
+    write_summary(study, table, store.out, figures=plots, formats=formats)
     from ..report.page import write_report
 
     write_report(store.out, title=f"afc_mj study {study.name}")

@@ -121,8 +121,15 @@ def _g(v) -> str:
     return str(v)
 
 
-def write_summary(study: Study, rows: Sequence[dict], out: Path, *, figures: bool = True) -> list[Path]:
-    """``summary.csv``, ``summary.md`` and (``figures``) ``figures/*.png`` from the table."""
+FORMATS = ("png", "pdf", "svg")
+PRINT_DPI = 300  # dpi of the PNG figures when a print format (pdf, svg) is asked for too
+
+
+def write_summary(study: Study, rows: Sequence[dict], out: Path, *, figures: bool = True,
+                  formats: Sequence[str] = ("png",)) -> list[Path]:
+    """``summary.csv``, ``summary.md`` and (``figures``) ``figures/*.png`` from the table;
+    ``formats``: also ``pdf`` and/or ``svg`` next to each PNG (the PNG then at
+    :data:`PRINT_DPI`). ``summary.md`` links the PNGs."""
     out = Path(out)
     if not rows:
         return []
@@ -161,7 +168,7 @@ def write_summary(study: Study, rows: Sequence[dict], out: Path, *, figures: boo
                       + ", ".join(f"{x:g}: {y * (1 + x) / c:.3g}" for x, y in zip(xs, ys, strict=True)), ""]
     if figures:
         lines += ["## Figures", ""]
-        for p in _figures(study, gs, metrics, out / "figures", fits):
+        for p in _figures(study, gs, metrics, out / "figures", fits, tuple(formats)):
             paths.append(p)
             lines.append(f"![{p.stem}](figures/{p.name})")
         lines.append("")
@@ -236,10 +243,34 @@ def _figure_path(folder: Path, metric: str) -> Path:
     return folder / f"{name}.png"
 
 
-def _figures(study: Study, gs: list[dict], metrics: list[str], folder: Path, fits: dict) -> list[Path]:
+def _saver(formats: tuple[str, ...]):
+    """``save(fig, path.png)``: the PNG (and each other format of ``formats`` beside it),
+    written atomically; the PNG's path."""
+    from ..files import atomic_path
+    from ..report.plotting import DPI
+
+    extra = [f for f in formats if f != "png"]
+
+    def save(fig, path: Path) -> Path:
+        import matplotlib.pyplot as plt
+
+        for kind in ["png", *extra]:
+            with atomic_path(path.with_suffix(f".{kind}")) as tmp:
+                fig.savefig(tmp, dpi=PRINT_DPI if extra else DPI, format=kind, bbox_inches="tight",
+                            metadata={"Creator": None} if kind == "svg" else None)
+        plt.close(fig)
+        return path
+
+    return save
+
+
+def _figures(study: Study, gs: list[dict], metrics: list[str], folder: Path, fits: dict,
+             formats: tuple[str, ...] = ("png",)) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from ..report.plotting import RC, _save
+    from ..report.plotting import RC
+
+    _save = _saver(formats)
 
     folder.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
