@@ -27,7 +27,10 @@ frame shows, at the rows nearest to ``t = i / fps``:
   the ghost stays on the drawn circle while the plant follows the moving one; for a rolling
   plant they are integrated along the reference (``qd = R(q) zd_ref``, explicit Euler at
   the control period from the initial state), and the paths travelled by the plant (red)
-  and the ghost (cyan) are drawn on the ground.
+  and the ghost (cyan) are drawn on the ground;
+* on a perturbed surface (``task.surface``), the moving circle where it is at the frame's
+  time, in magenta (the model's own circle stays at the nominal radius): for a holonomic plant
+  whose constraint is a tendon from a fixed point (:func:`surface_radii`).
 
 Rendering is headless: :func:`gl_backend` picks EGL, else OSMesa (``MUJOCO_GL`` when set),
 probing each in a subprocess first, so a broken driver gives a one-line error instead of a
@@ -69,6 +72,8 @@ GHOST_RGBA = (0.05, 0.9, 0.8, 0.5)
 GHOST_RADIUS = 2.5  # ghost capsules (rods) are this much thicker than the plant's
 GHOST_SCALE = 1.06  # and its other geoms this much larger, so a tracking plant shows a halo
 ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
+SURFACE_RGBA = (0.95, 0.35, 0.95, 1.0)  # magenta: the moving surface at the frame's time
+SURFACE_POINTS = 96  # segments of the drawn moving circle
 PATH_RGBA = {"plant": (0.9, 0.2, 0.2, 1.0), "reference": (0.05, 0.8, 0.7, 1.0)}
 CAPTION_LINE_PX = 16  # caption line spacing, pixels (MuJoCo's font at scale 100)
 MAX_PATH_POINTS = 400  # points per drawn path (older points are thinned)
@@ -309,6 +314,45 @@ class Painter:
     def reset_paths(self) -> None:
         self.paths = {"plant": [], "reference": []}
 
+    # --- moving surface ------------------------------------------------------------------
+
+    def surface_circle(self, qpos: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, float] | None:
+        """The circle of the first equality of a holonomic plant, when it is a one-tendon
+        equality whose first point is fixed to the world (the bundled arms): ``(tendon,
+        centre, unit normal, length at qpos)``, the normal being the first joint's axis (the
+        arm's plane); None for any other constraint."""
+        if self.kind != "holonomic" or not self._tendons or self._tendons[0] is None:
+            return None
+        m, d = self.model, self.data
+        tendon = self._tendons[0]
+        adr, num = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
+        if num < 2 or int(m.wrap_type[adr]) != int(mujoco.mjtWrap.mjWRAP_SITE):
+            return None
+        site = int(m.wrap_objid[adr])
+        if int(m.body_weldid[m.site_bodyid[site]]) != 0:  # the centre moves with the plant
+            return None
+        d.qpos[:] = qpos
+        mujoco.mj_fwdPosition(m, d)
+        joint = int(self.plant.joint_ids[0])
+        normal = d.xaxis[joint] / max(np.linalg.norm(d.xaxis[joint]), 1e-12)
+        return tendon, d.site_xpos[site].copy(), normal, float(d.ten_length[tendon])
+
+    def _draw_surface(self, scene, centre: np.ndarray, normal: np.ndarray, radius: float) -> None:
+        """A circle of ``radius`` (m) about ``centre`` in the plane normal to ``normal``."""
+        u = np.cross(normal, [1.0, 0.0, 0.0])
+        if np.linalg.norm(u) < 1e-6:
+            u = np.cross(normal, [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(normal, u)
+        a = np.linspace(0.0, 2 * np.pi, SURFACE_POINTS + 1)
+        pts = centre + radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+        width = 0.006 * float(self.model.stat.extent)
+        for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
+            g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_CAPSULE), SURFACE_RGBA)
+            if g is None:
+                return
+            mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), width, p0, p1)
+
     # --- arrows --------------------------------------------------------------------------
 
     def _arrows(self, forces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -405,12 +449,14 @@ class Painter:
 
     def render(self, qpos: np.ndarray, *, forces: np.ndarray | None = None,
                labels: Sequence[str] = (), ghost_qpos: np.ndarray | None = None,
-               text: str | Sequence[str] = ()) -> np.ndarray:
+               text: str | Sequence[str] = (),
+               surface: tuple[np.ndarray, np.ndarray, float] | None = None) -> np.ndarray:
         """One frame ``(height, width, 3)`` uint8 of the plant at ``qpos``.
 
         ``forces``: per constraint row, N (holonomic: tendon force; rolling: ``f_x, f_y``
         per pair), drawn as arrows labelled by ``labels``; ``ghost_qpos``: the reference
-        pose; ``text``: caption lines at the bottom left (the first at the bottom).
+        pose; ``text``: caption lines at the bottom left (the first at the bottom);
+        ``surface``: ``(centre, normal, radius)`` of a moving circle to draw (m).
         """
         m, d = self.model, self.data
         d.qpos[:] = qpos
@@ -425,6 +471,8 @@ class Painter:
                 mujoco.mj_kinematics(m, self.ghost)
                 self.paths["reference"].append(self._path_point(self.ghost))
             self._draw_paths(scene)
+        if surface is not None:
+            self._draw_surface(scene, *surface)
         if ghost_qpos is not None:
             self._draw_ghost(scene, ghost_qpos)
         if forces is not None:
@@ -504,6 +552,31 @@ def _force_ref(rec: Recording, forces: np.ndarray) -> float | None:
     return float(np.percentile(mags, 95)) if mags.size else None
 
 
+def surface_radii(painter: Painter, rec: Recording, rows: np.ndarray) -> list | None:
+    """Per frame row, ``(centre, normal, radius)`` of the moving circle of a perturbed run
+    (``task.surface``: ``dphi(t) = a sin(omega t)``), or None (no moving surface, or a
+    constraint that is not a circle about a fixed point, :meth:`Painter.surface_circle`).
+
+    The run starts on the constraint with ``dphi(0) = 0``, so the tendon's length at row 0 is
+    the nominal radius ``r``; at time t the surface is ``l^2 = r^2 + dphi`` for
+    ``units = "length_squared"`` (the paper's phi = l^2 - r^2), ``l = r + dphi`` otherwise."""
+    surface = (rec.metadata.get("task") or {}).get("surface") or {}
+    a, w = float(surface.get("amplitude") or 0.0), float(surface.get("omega") or 0.0)
+    if a == 0.0:
+        return None
+    circle = painter.surface_circle(rec["qpos"][0])
+    if circle is None:
+        return None
+    _, centre, normal, r = circle
+    squared = rec.metadata["plant"]["constraint"].get("units") == "length_squared"
+    out = []
+    for k in rows:
+        dphi = a * math.sin(w * float(rec["t"][k]))
+        radius = math.sqrt(max(r * r + dphi, 0.0)) if squared else r + dphi
+        out.append((centre, normal, radius))
+    return out
+
+
 def ghost_poses(painter: Painter, rec: Recording, rows: np.ndarray) -> np.ndarray:
     """Reference poses ``(len(rows), nq)`` at ``rows`` (module docstring)."""
     plant, qpos = painter.plant, rec["qpos"]
@@ -534,6 +607,7 @@ def frames(rec: Recording, *, fps: float = 30.0, width: int = 640, height: int =
     painter = Painter(spec, model=recording_model(rec), width=width, height=height, camera=camera,
                       shadows=shadows, force_ref=None if forces is None else _force_ref(rec, forces))
     try:
+        circles = surface_radii(painter, rec, rows)
         ghosts = ghost_poses(painter, rec, rows)
         scale = ("" if painter.force_ref is None else
                  f" | arrow {painter.arrow_length:.2f} m = {painter.force_ref:.3g} N")
@@ -542,7 +616,9 @@ def frames(rec: Recording, *, fps: float = 30.0, width: int = 640, height: int =
         for i, k in enumerate(rows):
             yield painter.render(rec["qpos"][k], forces=None if forces is None else forces[k],
                                  labels=labels[k], ghost_qpos=ghosts[i],
-                                 text=[f"{name} t = {t[k]:.2f} s{scale} | cyan: reference", lines[k]])
+                                 surface=None if circles is None else circles[i],
+                                 text=[f"{name} t = {t[k]:.2f} s{scale} | cyan: reference"
+                                       f"{'' if circles is None else ' | magenta: surface'}", lines[k]])
     finally:
         painter.close()
 

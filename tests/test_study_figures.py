@@ -110,3 +110,43 @@ def test_figures_in_print_formats(tmp_path):
         assert unit == 1 and abs(ppm_x - 300 / 0.0254) < 2 and ppm_x == ppm_y
         assert png.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"
         assert b"<svg" in png.with_suffix(".svg").read_bytes()[:2000]
+
+
+# ----------------------------------------------------------------------------- video
+
+
+def test_the_moving_surface_is_drawn_where_it_is(tmp_path):
+    """Example 1's perturbed run (dphi = 0.2 sin 3t m^2 on phi = l^2 - r^2, r = sqrt(2) m, the
+    circle about the base at the origin in the z = 0 plane): the frame at t = 0.5 s draws a
+    circle of radius sqrt(2 + 0.2 sin 1.5) = 1.4831 m (tolerance 1e-6 m: the segments'
+    vertices lie on it exactly, up to rounding)."""
+    import math
+
+    from afc_mj import cli, render
+    from afc_mj.run.recording import Recording
+
+    out = tmp_path / "out"
+    assert cli.main(["run", "example1", "--out", str(out), "--duration", "0.55", "--no-plots",
+                     "--jobs", "1"]) == 0
+    rec = Recording.load(out / "example1" / "case2_perturbed.npz")
+    spec = render.plant_spec_from_json(rec.metadata["plant"])
+    try:
+        painter = render.Painter(spec, model=render.recording_model(rec), width=320, height=240)
+    except render.RenderError as err:
+        pytest.skip(str(err))
+    k = int(np.argmin(np.abs(rec["t"] - 0.5)))
+    (centre, normal, radius), = render.surface_radii(painter, rec, np.array([k]))
+    t = float(rec["t"][k])
+    assert abs(radius - math.sqrt(2 + 0.2 * math.sin(3 * t))) < 1e-6
+    assert np.allclose(centre, 0.0, atol=1e-12) and np.allclose(np.abs(normal), [0, 0, 1])
+    fixed = Recording.load(out / "example1" / "case2.npz")  # a fixed surface: nothing drawn
+    assert render.surface_radii(painter, fixed, np.array([k])) is None
+
+    def magenta(img):
+        r, g, b = (img[..., i].astype(int) for i in range(3))
+        return int(np.sum((r > 150) & (b > 150) & (g < 120)))
+
+    plain = painter.render(rec["qpos"][k])
+    drawn = painter.render(rec["qpos"][k], surface=(centre, normal, radius))
+    painter.close()
+    assert magenta(drawn) > magenta(plain) + 100  # the circle, a few hundred pixels long
