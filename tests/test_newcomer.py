@@ -148,3 +148,34 @@ def test_study_and_evaluate_folders_have_a_report_page(tmp_path):
     # a rerun of the study resumes in the folder it wrote (its report page is its own)
     assert cli.main(["study", str(study), "--out", str(tmp_path / "st"), "--workers", "1",
                      "--no-progress"]) == 0
+
+
+def test_evaluate_and_render_report_progress(tmp_path, monkeypatch):
+    """Progress with an ETA: evaluate after its first run (then every PROGRESS_EVERY s),
+    render every PROGRESS_EVERY s (set to 0 here: a line per frame but the last)."""
+    from types import SimpleNamespace
+
+    from afc_mj import render
+    from afc_mj.suite import evaluate
+
+    lines: list[str] = []
+    args = SimpleNamespace(controller="pd", suite="v1", quick=True, cells="arm_circle/nominal",
+                           limit=None, out=tmp_path / "ev", jobs=1, no_plot=True, run_timeout=60.0)
+    assert evaluate.evaluate_command(args, report=lines.append) == 0
+    progress = [ln for ln in lines if " runs, " in ln and "ETA" in ln]
+    assert progress and progress[0].startswith("[v1] 1/3 runs, ")  # pd, fuzzy, regressor
+
+    assert cli.main(["run", "--plant", "arm_circle", "--controller", "pd", "--out",
+                     str(tmp_path / "run"), "--duration", "0.2", "--no-plots", "--jobs", "1"]) == 0
+    monkeypatch.setattr(render, "PROGRESS_EVERY", 0.0)
+    rec = Recording.load(tmp_path / "run" / "arm_circle" / "pd.npz")
+    lines.clear()
+    try:
+        render.render_recording(rec, tmp_path / "v.mp4", fps=20, width=64, height=48,
+                                report=lines.append)
+    except render.RenderError as err:
+        pytest.skip(str(err))
+    # 0.2 s at 20 fps: frames at t = 0, 0.05, ..., 0.15 (the last row is t = 0.199): 4 frames
+    assert [ln.split(": ")[1].split(",")[0] for ln in lines] == ["1/4 frames", "2/4 frames",
+                                                                 "3/4 frames"]
+    assert all("ETA" in ln for ln in lines)
