@@ -257,6 +257,9 @@ class Manifest:
         if self.data.get("status") != "running":  # refused before begin(): leave it as it was
             self.close()
             return
+        # The folder is locked, so afc-mj temp files left now are this command's: a worker
+        # killed mid-write (interrupted, failed) left them. Nothing half-written stays.
+        remove_stale_temps(self.out)
         self.data.update(status=status, reason=reason, ended=_now())
         self.save()
         self.close()
