@@ -61,6 +61,10 @@ class _KeyedStamp:
         return (super().get_source_stamp(), sources_digest())
 
 
+class _UserProvidedLocator(_KeyedStamp, caching.UserProvidedCacheLocator):
+    """The folder of ``NUMBA_CACHE_DIR`` when it is set (numba's first choice too), keyed."""
+
+
 class _InTreeLocator(_KeyedStamp, caching.InTreeCacheLocator):
     """numba's ``__pycache__`` next to the source, with the keyed stamp."""
 
@@ -70,7 +74,8 @@ class _UserWideLocator(_KeyedStamp, caching.UserWideCacheLocator):
 
 
 class _CacheImpl(caching.CompileResultCacheImpl):
-    _locator_classes = [_InTreeLocator, _UserWideLocator]
+    # numba's own order (CacheImpl._locator_classes) without its IPython and zip cases.
+    _locator_classes = [_UserProvidedLocator, _InTreeLocator, _UserWideLocator]
 
 
 class _FunctionCache(caching.FunctionCache):
