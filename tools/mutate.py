@@ -64,15 +64,15 @@ MUTATIONS = [
       "tau = -0.5 * self.gains.k0 * (self.E @ xbar2) - obs.J.T @ self.lambda_c", "k0 halved in (23)"),
     M("afc_mj/control/laws.py", "tau += Y @ self.theta", "tau -= Y @ self.theta", "sign of Y theta in (23)"),
     M("afc_mj/control/laws.py", "self._adapt(Y, obs.L @ xbar2)", "self._adapt(Y, xbar2[0] * obs.L[:, 0])",
-      "L xbar2 with only the first free coordinate", "Example 1 has one free coordinate: identical there"),
+      "L xbar2 with only the first free coordinate (the kernel comparisons use kappa = 2)"),
     M("afc_mj/control/laws.py", "raw = -g.gamma * grad[g.index]", "raw = g.gamma * grad[g.index]",
       "sign of the update law (22)"),
     M("afc_mj/control/laws.py", "u = -self.gains.k0 * xbar2", "u = self.gains.k0 * xbar2", "sign of k0 in (48)"),
     M("afc_mj/control/laws.py", "u = u + Y @ self.theta", "u = u - Y @ self.theta", "sign of Y theta in (48)"),
     M("afc_mj/control/laws.py", "self._adapt(Y, xbar2)\n        return self.RtB_inv @ u",
       "self._adapt(Y, -xbar2)\n        return self.RtB_inv @ u", "sign of the update (47)"),
-    M("afc_mj/control/laws.py", "return self.RtB_inv @ u", "return u", "(R^T B)^-1 dropped",
-      "R^T B = I on every bundled rolling plant"),
+    M("afc_mj/control/laws.py", "return self.RtB_inv @ u", "return u",
+      "(R^T B)^-1 dropped (the kernel comparisons use a random one)"),
     # --- the compiled kernels (the default engine)
     M("afc_mj/control/kernels.py", "xbar2[k] = b - qd_ref[k] + p * x1", "xbar2[k] = b - qd_ref[k] - p * x1",
       "kernel: sign of p xbar1 in xbar2"),
@@ -663,9 +663,10 @@ MUTATIONS += [
 ]
 
 
-# The test files that exercise each area's modules, fastest and most specific first (``-x``
-# stops at the first failure, so a killed mutant costs the first failing file only). The CLI
-# corpus, rendering and the bad-input corpus exercise these modules only through them.
+# The test files that exercise each area's modules, the fast hand-computed ones first (``-x``
+# stops at the first failure, so a killed mutant costs about one file). Left out: the
+# bad-input corpus (tests/test_bad_inputs.py, a minute per run: messages, not numbers),
+# rendering, the report page and the batched engine (compared with the loop in their own files).
 TESTS: dict[str, list[str]] = {
     "core": ["tests/test_fuzzy_projection.py", "tests/test_compiled.py", "tests/test_paper_table.py",
              "tests/test_example1_claims.py", "tests/test_example2_claims.py", "tests/test_force_law.py",
@@ -682,7 +683,7 @@ TESTS: dict[str, list[str]] = {
     "envs": ["tests/test_env_contract.py", "tests/test_gym.py"],
 }
 AREAS = tuple(TESTS)
-_SKIP = shutil.ignore_patterns(".git", ".venv", ".pytest_cache", "*.egg-info", "out", "runs")
+_SKIP = shutil.ignore_patterns(".git", ".venv", ".pytest_cache", "*.egg-info")
 
 
 def make_copy() -> Path:
