@@ -1,22 +1,30 @@
 """Speed benchmark: a closed-loop control step against a bare ``mj_step`` loop, per engine.
 
-Prints, all measured in this one run (interleaved, best of ``--repeat``; these hosts are
-shared and noisy, so compare the ratios):
+Prints, all measured in this one run (these hosts are shared and noisy, so compare ratios
+taken side by side):
 
-* for every bundled plant and built-in law: the time per control step of the bare physics
-  (``mj_step`` x substeps on the same model), of the closed loop with the ``reference``
-  (numpy) and ``compiled`` (numba) engines, and their ratios to the bare loop;
+* for every bundled plant and built-in law: the time per control step of the closed loop with
+  the ``compiled`` (numba) and ``reference`` (numpy) engines and of the bare physics, and
+  their ratio. The bare side replays the closed loop's own controls and disturbances through
+  MuJoCo's ``rollout`` (same model, same substeps, same number of steps, started from the
+  same state: MuJoCo's own cost), and the two are interleaved: each of ``--repeat`` rounds times a bare replay
+  right before each closed loop, so a load swing hits both sides of a ratio. Per side the
+  minimum and the median over the rounds; per ratio (closed over the bare replay just before
+  it) the minimum, median and maximum. A ratio below 1 cannot be real (the closed loop does
+  the bare loop's work and more) and is printed with ``noise``;
 * the JIT cost of the compiled kernels: cold (an empty numba cache, in a fresh process) and
   warm (the cache on disk, a fresh process);
 * the wall time of ``afc-mj run paper`` (all 12 runs and all figures) with a cold and with
   a warm JIT cache.
 
-    python experiments/benchmark.py [--duration 5] [--repeat 3] [--no-paper] [--json out.json]
+    python experiments/benchmark.py [--duration 5] [--repeat 5] [--no-paper] [--no-batch] [--no-jit]
+        [--json out.json]
 
 * the batched engine (``afc_mj.run.batched.benchmark_batch``): Example 1 Case 2 fuzzy on
   N = 256 and 1024 sims, 2 threads, against open-loop ``Batch.rollout``.
 
-``--json`` writes ``[{"plant", "law", "engine", "bare_us", "closed_us", "ratio"}, ...,
+``--json`` writes ``[{"plant", "law", "engine", "bare_us", "closed_us", "ratio", "bare_median_us",
+"closed_median_us", "ratio_min", "ratio_median", "ratio_max", "rounds"}, ...,
 {"engine": "batched", "nsim", "rollout_us", "closed_us", "ratio", ...},
 {"jit_cold_s", "jit_warm_s"}, {"paper_wall_s", "paper_wall_cold_s"}]``.
 """
@@ -33,11 +41,14 @@ import time
 from pathlib import Path
 
 import mujoco
+import numpy as np
+from mujoco import rollout
 
 from afc_mj.control.build import ENGINES
 from afc_mj.physics.build import build_plant
 from afc_mj.run.commands import case_run, plant_specs
 from afc_mj.run.runs import RunSpec, simulate
+from afc_mj.tasks import Task
 
 # (plant, law, run): the paper's cases for the paper's plants, the plant files' own
 # controllers for the others.
@@ -54,16 +65,42 @@ def runs() -> list[tuple[str, str, RunSpec]]:
     return out
 
 
-def bare_us(run: RunSpec, steps: int) -> float:
-    """Microseconds per control step of the physics alone (same model, same substeps)."""
+def replay_inputs(run: RunSpec, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """The controls (actuator units) and disturbances (on q) of the closed loop's own run."""
+    rec = simulate(run, duration=duration, engine="compiled")
     plant = build_plant(run.plant)
-    m, d = plant.model, plant.data
-    plant._reset_data()
-    mujoco.mj_forward(m, d)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(m, d, plant.substeps)
-    return (time.perf_counter() - t0) / steps * 1e6
+    tau, B = rec["tau"], plant.info.B
+    # Holonomic plants apply B^-1 tau (B square); rolling plants' tau is the actuators' input.
+    ctrl = np.linalg.solve(B, tau.T).T if B.shape[0] == B.shape[1] == tau.shape[1] else tau
+    return ctrl, rec["d"]
+
+
+class BareReplay:
+    """The closed loop's own controls and disturbances replayed open loop by MuJoCo's
+    ``rollout`` (a C loop of ``mj_step``; no Python per step): the plant's model, its substeps
+    (each control row held for ``substeps`` physics steps), from the run's initial state."""
+
+    def __init__(self, run: RunSpec, ctrl: np.ndarray, dist: np.ndarray):
+        plant = build_plant(run.plant)
+        plant.reset(Task(run.task))
+        self.model, self.data, self.steps = plant.model, plant.data, len(ctrl)
+        m = self.model
+        self.spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        u = np.zeros((len(ctrl), m.nu + m.nv))
+        u[:, plant.actuator_ids] = ctrl
+        u[:, m.nu + np.asarray(plant.vadr)] = dist
+        self.control = np.repeat(u, plant.substeps, axis=0)[None]
+        size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self.initial = np.empty((1, size))
+        mujoco.mj_getState(m, self.data, self.initial[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self.state = np.empty((1, self.control.shape[1], size))
+
+    def us_per_step(self) -> float:
+        """Microseconds per control step (all its substeps)."""
+        t0 = time.perf_counter()
+        rollout.rollout(self.model, self.data, self.initial, self.control,
+                        control_spec=self.spec, state=self.state)
+        return (time.perf_counter() - t0) / self.steps * 1e6
 
 
 def closed_us(run: RunSpec, duration: float, engine: str) -> float:
@@ -103,29 +140,44 @@ def paper_wall(cache_dir: str) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per timing")
-    ap.add_argument("--repeat", type=int, default=3, help="repetitions; the best is kept")
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds per plant and law")
     ap.add_argument("--no-paper", action="store_true", help="skip the afc-mj run paper timing")
+    ap.add_argument("--no-batch", action="store_true", help="skip the batched-engine timing")
+    ap.add_argument("--no-jit", action="store_true",
+                    help="skip the JIT timings (and the afc-mj run paper timing)")
     ap.add_argument("--batch-duration", type=float, default=2.0,
                     help="simulated seconds of the batched-engine timing")
     ap.add_argument("--json", type=Path, help="write the results as JSON")
     args = ap.parse_args()
     rows = []
-    print(f"{'plant':15s} {'law':10s} {'bare us':>8s} " + " ".join(f"{e + ' us':>13s} {'ratio':>6s}"
-                                                                 for e in ENGINES))
+    print("us per control step: min / median over the rounds; ratio: min / median / max")
+    print(f"{'plant':15s} {'law':10s} {'engine':9s} {'closed us':>17s} {'bare us':>17s} "
+          f"{'ratio':>18s}")
     for plant, law, run in runs():
         simulate(run, duration=0.05, engine="compiled")  # JIT and caches warm
-        steps = round(args.duration / run.plant.control_dt)
-        bare = min(bare_us(run, steps) for _ in range(args.repeat))
-        line = f"{plant:15s} {law:10s} {bare:8.2f} "
+        bare = BareReplay(run, *replay_inputs(run, args.duration))
+        times = {e: {"closed": [], "bare": []} for e in ENGINES}
+        for _ in range(args.repeat):  # interleaved: bare replay, closed loop, for each engine
+            for engine in ENGINES:
+                times[engine]["bare"].append(bare.us_per_step())
+                times[engine]["closed"].append(closed_us(run, args.duration, engine))
         for engine in ENGINES:
-            closed = min(closed_us(run, args.duration, engine) for _ in range(args.repeat))
-            rows.append({"plant": plant, "law": law, "engine": engine, "bare_us": round(bare, 3),
-                         "closed_us": round(closed, 3), "ratio": round(closed / bare, 3)})
-            line += f"{closed:13.2f} {closed / bare:6.2f} "
-        print(line, flush=True)
+            c, b = np.array(times[engine]["closed"]), np.array(times[engine]["bare"])
+            ratio = c / b
+            row = {"plant": plant, "law": law, "engine": engine, "bare_us": round(b.min(), 3),
+                   "closed_us": round(c.min(), 3), "ratio": round(c.min() / b.min(), 3),
+                   "bare_median_us": round(float(np.median(b)), 3),
+                   "closed_median_us": round(float(np.median(c)), 3),
+                   "ratio_min": round(ratio.min(), 3), "ratio_median": round(float(np.median(ratio)), 3),
+                   "ratio_max": round(ratio.max(), 3), "rounds": args.repeat}
+            rows.append(row)
+            noise = "  noise (a ratio < 1 is not real)" if row["ratio_median"] < 1 else ""
+            print(f"{plant:15s} {law:10s} {engine:9s} {c.min():8.2f} {np.median(c):8.2f} "
+                  f"{b.min():8.2f} {np.median(b):8.2f} {ratio.min():5.2f} {np.median(ratio):5.2f} "
+                  f"{ratio.max():5.2f}{noise}", flush=True)
     from afc_mj.run.batched import benchmark_batch
 
-    for nsim in (256, 1024):
+    for nsim in () if args.no_batch else (256, 1024):
         b = benchmark_batch(nsim, args.batch_duration, 2)
         row = {"plant": "arm_circle", "law": "fuzzy", "engine": "batched", "nsim": nsim,
                "nthread": 2, "rollout_us": round(b["rollout_us"], 3),
@@ -135,6 +187,10 @@ def main() -> None:
         print(f"batched, Example 1 Case 2 fuzzy, N = {nsim}, 2 threads: rollout {row['rollout_us']:.2f} "
               f"us/sim-step, closed loop {row['closed_us']:.2f}, ratio {row['ratio']:.2f} (CPU "
               f"{row['cpu_ratio']:.2f})", flush=True)
+    if args.no_jit:
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        return
     with tempfile.TemporaryDirectory() as cold, tempfile.TemporaryDirectory() as warm:
         jit = {"jit_cold_s": round(jit_seconds(cold), 3)}
         jit_seconds(warm)
