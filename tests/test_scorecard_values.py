@@ -316,6 +316,9 @@ def test_the_version_is_name_and_10_hex_digits_and_ignores_layout(tmp_path):
     relaid = SUITE.replace("# a comment", "# another comment\n\n")
     relaid = relaid.replace("spread = 0.3", "spread   =   0.30")
     assert _load(tmp_path, relaid, "u.toml").version == s.version  # the file's name is no field
+    # neither the description nor the [quick] table changes the full suite's results
+    other = SUITE.replace('name = "t"', 'name = "t"\ndescription = "words"').replace("draws = 2", "draws = 3")
+    assert _load(tmp_path, other, "v.toml").version == s.version
     assert s.base_version == s.version
 
 
