@@ -132,7 +132,7 @@ RUN_TASK_CASES = {
     "acceleration-overflows": (("omega = [1.0, 1.0]", "omega = [1e6, 1.0]"),
                                "task.reference.omega: amplitude[0] = 1 with omega[0] = 1e+06 gives an "
                                "acceleration of 1e+12"),
-    "disturbance-1e11": (("high = [0.5,", "high = [1e11,"), "task.disturbance.high: 1e+11 exceeds"),
+    "offset-1e11": (("offset = [0.0, 0.0]", "offset = [1e11, 0.0]"), "task.reference.offset: 1e+11 exceeds"),
     "delay-beyond-int64": (("duration = 0.05", "duration = 0.05\ndelay = 99999999999999999999"),
                            "task.delay: 99999999999999999999 control steps is beyond the limit of "
                            "1,000,000"),

@@ -110,18 +110,21 @@ class TaskSpec:
         return self.disturbance.period if self.window is None else self.window
 
 
-# Largest magnitude of a task value, and of the reference's velocity and acceleration:
-# MuJoCo's mjMAXVAL (1e10), beyond which it rejects a state or a control as "huge".
+# Largest magnitude of the reference's and the surface's values, velocities and
+# accelerations: MuJoCo's mjMAXVAL (1e10), beyond which it rejects a state or a control.
 MAX_VALUE = 1e10
 MAX_DELAY = 1_000_000  # control steps (the delay line holds one observation per step)
 MAX_SEED = 2**63 - 1  # seeds fit in int64
 
 
-def _finite(values, src: str, where: str) -> None:
+def _finite(values, src: str, where: str, *, bounded: bool = False) -> None:
+    """Finite numbers; ``bounded``: also within MAX_VALUE (the reference and the surface,
+    whose derivatives the laws use; a huge disturbance or initial speed is left to the run,
+    which stops at MuJoCo's warning with a named fault)."""
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise spec_error(src, where, f"expected finite numbers, got {v!r}")
-        if abs(v) > MAX_VALUE:
+        if bounded and abs(v) > MAX_VALUE:
             raise spec_error(src, where, f"{v:g} exceeds {MAX_VALUE:g} in magnitude (MuJoCo's "
                              "mjMAXVAL: it rejects larger states and controls)")
 
@@ -146,7 +149,7 @@ def _check(t: TaskSpec) -> None:
         if len(vals) != k:
             raise spec_error(src, f"task.reference.{fld}", f"needs {k} values (as amplitude), "
                              f"got {len(vals)}")
-        _finite(vals, src, f"task.reference.{fld}")
+        _finite(vals, src, f"task.reference.{fld}", bounded=True)
     for i, (a, w) in enumerate(zip(r.amplitude, r.omega, strict=True)):
         _sinusoid(a, w, src, "task.reference.omega", f"amplitude[{i}] = {a:g} with omega[{i}] = {w:g}")
     d = t.disturbance
@@ -159,7 +162,7 @@ def _check(t: TaskSpec) -> None:
         raise spec_error(src, "task.disturbance.period", f"must be > 0 s, got {d.period}")
     if t.lambda_d is not None:
         _finite(t.lambda_d, src, "task.lambda_d")
-    _finite((t.surface.amplitude, t.surface.omega), src, "task.surface")
+    _finite((t.surface.amplitude, t.surface.omega), src, "task.surface", bounded=True)
     _sinusoid(t.surface.amplitude, t.surface.omega, src, "task.surface.omega",
               f"amplitude {t.surface.amplitude:g} with omega {t.surface.omega:g}")
     for fld in ("q", "qd"):
