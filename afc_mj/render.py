@@ -18,8 +18,8 @@ frame shows, at the rows nearest to ``t = i / fps``:
   force is not a point force along a known line). A caption at the bottom left gives the
   case, the time, the values in the plant's units (e.g. the paper's lambda of
   ``phi = l^2 - r^2`` in Example 1, and the same force in N) and the arrows' common scale:
-  ``ARROW_FRACTION`` of the model's extent stands for the 95th percentile of the run's
-  force magnitudes (longer arrows are clipped at twice that; their labels keep the value);
+  ``ARROW_FRACTION`` of the model's extent stands for the median of the run's force
+  magnitudes (longer arrows are clipped at twice that; their labels keep the value);
 * the reference as a translucent cyan ghost, a little fatter than the plant and a little
   behind it (a halo while the plant tracks, a separate figure where it does not): the plant
   posed with its free coordinates at ``q_ref``. For a holonomic plant the dependent
@@ -377,9 +377,33 @@ class Painter:
                 if {int(d.contact.geom1[i]), int(d.contact.geom2[i])} == {a, b}:
                     f = np.array([forces[2 * k], forces[2 * k + 1], 0.0])
                     lift = np.array([0.0, 0.0, 0.02 * float(self.model.stat.extent)])
-                    out.append((d.contact.pos[i] + lift, f))  # above the ground, not in it
+                    # above the ground, and beside the wheel rather than under it or the body
+                    out.append((d.contact.pos[i] + lift + self._beside(a, d.contact.pos[i]), f))
                     break
         return out
+
+    def _beside(self, wheel: int, point: np.ndarray) -> np.ndarray:
+        """The offset along the wheel's axle (its body's most horizontal hinge: the spin
+        joint) that takes ``point`` just past the wheel's side (its widest cylinder, a tyre):
+        outward from the robot's centre of mass, or toward the camera for a lone wheel.
+        Zero when the wheel's body has no horizontal hinge."""
+        m, d = self.model, self.data
+        b = int(m.geom_bodyid[wheel])
+        hinges = [j for j in range(int(m.body_jntadr[b]), int(m.body_jntadr[b] + m.body_jntnum[b]))
+                  if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)]
+        if not hinges:
+            return np.zeros(3)
+        axle = min((d.xaxis[j] for j in hinges), key=lambda a: abs(a[2]))
+        if abs(axle[2]) > 0.5:
+            return np.zeros(3)
+        geoms = range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
+        half = max([float(m.geom_size[g][1]) for g in geoms
+                    if int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CYLINDER)], default=0.0)
+        root = int(m.body_rootid[b])
+        side = float(np.dot(point - d.subtree_com[root], axle))
+        if abs(side) < 1e-3 * float(m.stat.extent):  # a lone wheel: the side the camera sees
+            side = float(np.dot(np.asarray(self.renderer.scene.camera[0].pos) - point, axle))
+        return np.sign(side or 1.0) * (half + 0.03 * float(m.stat.extent)) * axle
 
     def _draw_arrows(self, scene, arrows, labels: Sequence[str]) -> None:
         if self.force_ref is None:
@@ -549,7 +573,9 @@ def _force_ref(rec: Recording, forces: np.ndarray) -> float | None:
     else:
         mags = np.abs(forces).ravel()
     mags = mags[np.isfinite(mags) & (mags > 0)]
-    return float(np.percentile(mags, 95)) if mags.size else None
+    # the median: a start-up transient (the wheel's 12 N against 0.5 N after it) would make
+    # every later arrow a few pixels long; larger forces are clipped at twice the length
+    return float(np.median(mags)) if mags.size else None
 
 
 def surface_radii(painter: Painter, rec: Recording, rows: np.ndarray) -> list | None:

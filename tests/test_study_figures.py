@@ -150,3 +150,33 @@ def test_the_moving_surface_is_drawn_where_it_is(tmp_path):
     drawn = painter.render(rec["qpos"][k], surface=(centre, normal, radius))
     painter.close()
     assert magenta(drawn) > magenta(plain) + 100  # the circle, a few hundred pixels long
+
+
+def test_contact_arrows_start_beside_the_wheels(tmp_path):
+    """The diff-drive robot's contact arrows start past each tyre's side (tyres: cylinders
+    0.015 m half-wide on the wheel bodies, models/diff_drive/diff_drive.xml), outward from
+    the robot, so the chassis does not hide them."""
+    from afc_mj import cli, render
+    from afc_mj.run.recording import Recording
+
+    out = tmp_path / "out"
+    assert cli.main(["run", "--plant", "diff_drive", "--controller", "pd", "--out", str(out),
+                     "--duration", "0.05", "--no-plots", "--jobs", "1"]) == 0
+    rec = Recording.load(out / "diff_drive" / "pd.npz")
+    spec = render.plant_spec_from_json(rec.metadata["plant"])
+    try:
+        painter = render.Painter(spec, model=render.recording_model(rec), width=64, height=48)
+    except render.RenderError as err:
+        pytest.skip(str(err))
+    painter.render(rec["qpos"][-1])  # poses the model (and the camera)
+    m, d = painter.model, painter.data
+    arrows = painter._arrows(np.array([1.0, 0.0, 1.0, 0.0]))
+    assert len(arrows) == 2
+    chassis = d.subtree_com[m.body_rootid[m.geom_bodyid[painter.plant.pairs[0][0]]]]
+    for (start, _), (wheel, _) in zip(arrows, painter.plant.pairs, strict=True):
+        centre = d.xpos[m.geom_bodyid[wheel]]
+        axle = d.xaxis[m.body_jntadr[m.geom_bodyid[wheel]]]
+        beyond = abs(float(np.dot(start - centre, axle)))
+        assert beyond > 0.015  # past the tyre's side
+        assert np.dot(start - chassis, axle) * np.dot(centre - chassis, axle) > 0  # outward
+    painter.close()
