@@ -31,6 +31,7 @@ import os
 import platform
 import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -340,10 +341,13 @@ def run_job(job: Job, timeout: float | None = RUN_TIMEOUT
 
     Causes besides the plant's faults: ``exception`` (the factory or the controller raised;
     the detail is the exception), ``exit`` (it called ``sys.exit``), ``timeout`` (the run took
-    more than ``timeout`` s of wall time; None: no limit)."""
+    more than ``timeout`` s of wall time; None: no limit; a call from a thread other than the
+    main one has no limit, SIGALRM being the main thread's)."""
     quiet_mujoco()
     t0 = time.perf_counter()
     previous = None
+    # SIGALRM is the main thread's (a worker process's or the caller's): elsewhere no limit
+    timeout = timeout if threading.current_thread() is threading.main_thread() else None
     if timeout:
         previous = signal.signal(signal.SIGALRM, _on_alarm)
         signal.setitimer(signal.ITIMER_REAL, timeout)
