@@ -7,8 +7,9 @@ Every recording holds the full ``qpos`` of every row and, in its metadata, the p
 and the MJCF text it ran (so a recording renders on its own, wherever it was made). A
 frame shows, at the rows nearest to ``t = i / fps``:
 
-* the plant, seen from the model's first named camera (``--camera`` for another; the free
-  camera when the model has none). The bundled models have one: ``plane`` for the arms (the
+* the plant, seen from the model's first named camera (``--camera`` for another; when the
+  model has none, a free camera that follows the plant's bodies, and a brighter headlight
+  when it has no light). The bundled models have one: ``plane`` for the arms (the
   circle drawn), ``track`` (following the centre of mass) for the rolling plants;
 * the constraint force as red arrows, labelled with their magnitude in N: for a holonomic
   plant the force of each tendon equality along the tendon at its last point (the end
@@ -239,6 +240,15 @@ def _label(scene: mujoco.MjvScene, pos: np.ndarray, text: str) -> None:
         g.label = text[:99]
 
 
+def _is_under(m: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    """True when ``body`` is ``ancestor`` or one of its descendants."""
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = int(m.body_parentid[body])
+    return False
+
+
 class Painter:
     """Frames of one plant: the state, the constraint-force arrows, the reference ghost.
 
@@ -268,6 +278,10 @@ class Painter:
         m = self.model = self.plant.model
         self.kind = spec.kind
         self.camera = self._camera(camera)
+        if m.nlight == 0:  # no light of its own: a brighter headlight, else a near-black video
+            m.vis.headlight.active = 1
+            m.vis.headlight.diffuse[:] = np.maximum(m.vis.headlight.diffuse, 0.7)
+            m.vis.headlight.ambient[:] = np.maximum(m.vis.headlight.ambient, 0.3)
         m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
         m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
         gl_backend()
@@ -286,16 +300,42 @@ class Painter:
         self.paths: dict[str, list[np.ndarray]] = {"plant": [], "reference": []}
         self._tendons = self._force_tendons()
 
-    def _camera(self, name: str | None) -> int:
+    def _camera(self, name: str | None) -> int | mujoco.MjvCamera:
         m = self.model
         if name is None:
-            return 0 if m.ncam else -1
+            if m.ncam:
+                return 0
+            # no camera in the model: a free camera that follows the plant's own bodies
+            # (MuJoCo's looks at the centre of everything, a far ground plane included)
+            cam = mujoco.MjvCamera()
+            mujoco.mjv_defaultFreeCamera(m, cam)
+            cam.elevation, cam.azimuth = -35.0, 90.0
+            self._follow = True
+            return cam
         cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
         if cam < 0:
             names = [m.camera(i).name for i in range(m.ncam)]
             raise RenderError(f"--camera: the model has no camera named {name!r} (it has: "
                               f"{', '.join(names) or 'none; omit --camera for the free camera'})")
         return cam
+
+    def _frame_plant(self) -> None:
+        """Aim the free camera at the plant's bodies (their mean position; the distance, set
+        at the first frame, shows every body and its geoms with a margin)."""
+        m, d, cam = self.model, self.data, self.camera
+        if getattr(self, "_bodies", None) is None:  # the joints' bodies and everything below
+            tops = {int(m.jnt_bodyid[j]) for j in self.plant.joint_ids}
+            self._bodies = [b for b in range(1, m.nbody) if any(_is_under(m, b, t) for t in tops)]
+        bodies = self._bodies
+        pos = d.xpos[bodies]
+        centre = pos.mean(axis=0)
+        cam.lookat[:] = centre
+        if not getattr(self, "_framed", False):
+            radius = max(float(np.max(np.linalg.norm(pos - centre, axis=1))), 1e-3)
+            reach = max([float(m.geom_rbound[g]) for g in range(m.ngeom)
+                         if int(m.geom_bodyid[g]) in bodies] or [0.0])
+            cam.distance = 2.5 * (radius + reach)
+            self._framed = True
 
     def _force_tendons(self) -> list[int | None]:
         """Per holonomic constraint row: the tendon whose line carries its force, or None."""
@@ -313,6 +353,7 @@ class Painter:
 
     def reset_paths(self) -> None:
         self.paths = {"plant": [], "reference": []}
+        self._framed = False
 
     # --- moving surface ------------------------------------------------------------------
 
@@ -485,6 +526,8 @@ class Painter:
         m, d = self.model, self.data
         d.qpos[:] = qpos
         mujoco.mj_fwdPosition(m, d)  # kinematics, tendons, contacts, tracking cameras
+        if getattr(self, "_follow", False):
+            self._frame_plant()
         r = self.renderer
         r.update_scene(d, camera=self.camera, scene_option=self.option)
         scene = r.scene

@@ -180,3 +180,38 @@ def test_contact_arrows_start_beside_the_wheels(tmp_path):
         assert beyond > 0.015  # past the tyre's side
         assert np.dot(start - chassis, axle) * np.dot(centre - chassis, axle) > 0  # outward
     painter.close()
+
+
+def test_a_model_without_camera_or_light_is_framed_and_lit(tmp_path):
+    """A user's MJCF with no camera and no light, its arm 8.5 m from the origin: the frame
+    shows the arm (its rods cover > 0.5 % of the pixels by MuJoCo's segmentation; MuJoCo's
+    own free camera, aimed at the centre of the whole model, shows it on ~0.06 %)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from afc_mj import render
+    from afc_mj.run.commands import plant_specs
+
+    root = Path(__file__).resolve().parents[1]
+    xml = (root / "models" / "arm_circle.xml").read_text()
+    assert xml.count('<body name="link1" pos="0 0 0">') == 1
+    lines = [ln for ln in xml.splitlines() if "<camera" not in ln and "<light" not in ln]
+    text = "\n".join(lines).replace('<body name="link1" pos="0 0 0">', '<body name="link1" pos="6 6 0">')
+    (tmp_path / "a.xml").write_text(text)
+    plant, _, _ = plant_specs("arm_circle")
+    try:
+        painter = render.Painter(replace(plant, mjcf=tmp_path / "a.xml"), width=160, height=120)
+    except render.RenderError as err:
+        pytest.skip(str(err))
+    m = painter.model
+    assert m.ncam == 0 and m.nlight == 0 and m.vis.headlight.active
+    frame = painter.render(np.array([0.0, 1.5707963]))
+    r = painter.renderer
+    r.enable_segmentation_rendering()
+    r.update_scene(painter.data, camera=painter.camera, scene_option=painter.option)
+    seg = r.render()[..., 0]
+    r.disable_segmentation_rendering()
+    arm = [g for g in range(m.ngeom) if m.geom_bodyid[g] in (m.body("link1").id, m.body("link2").id)]
+    painter.close()
+    assert np.isin(seg, arm).mean() > 0.005
+    assert frame.max() > 100  # lit: the rods are not black
