@@ -293,3 +293,21 @@ def test_refused_render_creates_nothing(tmp_path, capsys):
     code = cli.main(["render", str(rec), "--out", str(out)])
     line = one_line_error(capsys.readouterr().err)
     assert code == 2 and str(rec) in line and not (tmp_path / "videos").exists()
+
+
+def test_study_with_an_unreachable_scheduler_creates_nothing(tmp_path, inputs, capsys, monkeypatch):
+    """The scheduler is connected to before the folder is made (the connection is refused
+    here at once; a real unreachable address fails after Dask's 30 s timeout)."""
+    distributed = pytest.importorskip("distributed")
+
+    def refuse(address, timeout):
+        raise OSError(f"Timed out trying to connect to {address} after {timeout} s")
+
+    monkeypatch.setattr(distributed, "Client", refuse)
+    study = _study(inputs, "")
+    out = tmp_path / "out"
+    code = cli.main(["study", str(study), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
+                     "--no-progress"])
+    line = one_line_error(capsys.readouterr().err)
+    assert code == 2 and "tcp://127.0.0.1:9: --scheduler: cannot connect" in line
+    assert not out.exists()

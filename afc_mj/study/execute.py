@@ -217,12 +217,20 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
     todo = [r for r in runs if r.run_id not in done]
     widths = preflight(study, todo, duration)
     check_record_size(study, todo, widths, duration, Path(out))
-    store.begin()
+    # a scheduler that cannot be reached is bad input too: connect before the first write
+    remote = (Dask.connect(scheduler, workers) if client is None and scheduler
+              and scheduler != "processes" else None)
+    try:
+        store.begin()
+    except BaseException:
+        if remote is not None:
+            _quiet_close(remote)
+        raise
     done = store.done()
     todo = [r for r in runs if r.run_id not in done]
     reused = len(runs) - len(todo)
     status, reason = "failed", "interrupted before the end"
-    executor: Executor | None = None
+    executor: Executor | None = remote
     prog = None
     try:
         steps = max((round((duration or r.spec.task.duration) / r.spec.plant.control_dt) for r in todo),
@@ -233,8 +241,8 @@ def run_study(study: Study | str | Path, out: str | Path, *, workers: int | None
                       study.record_every, batched) for c in chunks(todo, size)]
         if client is not None:
             executor = Dask(client)
-        elif scheduler and scheduler != "processes":
-            executor = Dask.connect(scheduler, workers)
+        elif remote is not None:
+            executor = remote
         elif workers == 1 or len(work) <= 1:
             executor = InProcess()
         else:
