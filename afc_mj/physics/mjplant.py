@@ -84,6 +84,9 @@ class MjPlant:
         self.vadr = model.jnt_dofadr[self.joint_ids]
         self.free = np.asarray(spec.free_index, dtype=int)
         self.timestep = float(model.opt.timestep)
+        if not (math.isfinite(self.timestep) and self.timestep > 0):  # a model given in Python
+            raise SpecError(f"{spec.mjcf}: option timestep: must be a positive number of "
+                            f"seconds, got {self.timestep:g}")
         ratio = spec.control_dt / self.timestep
         self.substeps = int(round(ratio))
         if self.substeps < 1 or abs(ratio - self.substeps) > 1e-9 * max(1.0, ratio):

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from .. import realism
 from ..control.build import build_controller
+from ..files import quiet_mujoco
 from ..physics.build import build_plant
 from ..physics.mjplant import PlantWarning
 from ..specs.controller import ControllerSpec
@@ -56,6 +57,7 @@ def simulate(run: RunSpec, *, duration: float | None = None,
     :class:`afc_mj.run.loop.RunFailed` on a fault, :class:`afc_mj.specs.SpecError` on specs
     that do not fit together.
     """
+    quiet_mujoco()  # the Python API too: MuJoCo's log never lands in the working folder
     check_against_plant(run.task, run.plant)
     plant = build_plant(run.plant)
     if factory is None:
