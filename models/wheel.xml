@@ -30,9 +30,10 @@
   <compiler angle="radian" autolimits="true"/>
 
   <!-- timestep: 1 ms, the paper's 1 kHz control rate: one physics step per control step. The
-       lateral slip measured from the state is ~(timestep + timeconst/2) * thetad * phid (see
-       the contact solref below), i.e. RMS 4e-4 to 5e-4 m/s in Cases 6-7 at 1 ms, against the
-       2e-3 m/s budget; smaller timesteps only shrink an already small error.
+       lateral slip measured from the state is RMS 4e-4 to 6e-4 m/s in Cases 6-7, against the
+       2e-3 m/s budget, and does not depend on the timestep (Case 7 fuzzy: 4.133e-4 m/s at
+       1 ms, 4.134e-4 at 0.1 ms; docs/convergence.md): it is not the integrator's. The
+       tracking errors at 1 ms are within 1.2 % of those at 0.1 ms (docs/convergence.md).
        integrator: "discrete" solves the contact rows implicitly at the end of the step, so the
        contact time constant may be far below the timestep (explicit integrators clamp it to
        2 * timestep) and the friction impulse is exactly the one that produced the step.
@@ -89,8 +90,7 @@
          with refsafe off), damping ratio 1. The friction rows restore the slip velocity at
          rate ~2 / timeconst, while MuJoCo's rows ignore the rotation of the rolling direction
          (the Jdot qdot term, thetad phid); the wheel therefore creeps sideways at about
-         (timeconst/2) thetad phid. At 0.1 ms this is 5 % of the unavoidable
-         timestep * thetad * phid of velocity stepping. Normal penetration under m g is 1.2e-9 m.
+         (timeconst/2) thetad phid. Normal penetration under m g is 1.2e-9 m.
          solimp: constant impedance 0.999 (width irrelevant): the constraint is 99.9 % enforced,
          so the friction force is the rolling multiplier of the paper to ~1e-3 N; lower
          impedance (0.95) gave a 4x larger lambda-vs-dynamics error.
