@@ -94,6 +94,10 @@ class PlantInfo:
     control_dt: float
     timestep: float
     B: np.ndarray = field(repr=False)
+    # The unit of each coordinate of q ("rad" for a hinge, "m" for a slide) and of each
+    # actuator's input ("N m", "N", or "" for a transmission other than a joint).
+    coordinate_units: tuple[str, ...] = ()
+    actuator_units: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:

@@ -123,10 +123,16 @@ class MjPlant:
 
     def _info(self, n_lambda: int, labels: tuple[str, ...]) -> PlantInfo:
         s = self.spec
+        m = self.model
+        hinge, by_joint = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtTrn.mjTRN_JOINT)
+        coords = tuple("rad" if int(m.jnt_type[j]) == hinge else "m" for j in self.joint_ids)
+        acts = tuple(("N m" if int(m.jnt_type[m.actuator_trnid[a, 0]]) == hinge else "N")
+                     if int(m.actuator_trntype[a]) == by_joint else "" for a in self.actuator_ids)
         return PlantInfo(name=s.name, kind=s.kind, joints=s.joints, actuators=s.actuators,
                          free=s.free, free_index=s.free_index, n_lambda=n_lambda,
                          lambda_labels=labels, lambda_unit=self.lambda_unit,
-                         control_dt=self.control_dt, timestep=self.timestep, B=self.B)
+                         control_dt=self.control_dt, timestep=self.timestep, B=self.B,
+                         coordinate_units=coords, actuator_units=acts)
 
     # --- state -------------------------------------------------------------------------------
 

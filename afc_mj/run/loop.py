@@ -123,6 +123,20 @@ def _metadata(plant, controller, task: Task, rows: int, extra, fault) -> dict[st
     arrays["q"]["labels"] = arrays["qd"]["labels"] = list(info.joints)
     arrays["q_ref"]["labels"] = arrays["qd_ref"]["labels"] = list(info.free)
     arrays["d"]["labels"] = list(info.joints)
+    # One unit per column where the plant knows it (PlantInfo): hinges in rad, slides in m.
+    if info.coordinate_units:
+        u = list(info.coordinate_units)
+        free = [u[i] for i in info.free_index]
+        force = ["N m" if x == "rad" else "N" for x in u]
+        per = {"q": u, "qd": [f"{x}/s" for x in u], "q_ref": free,
+               "qd_ref": [f"{x}/s" for x in free], "d": force}
+        # tau: generalized forces on q (holonomic, B square) or the actuators' inputs.
+        tau = force if len(info.actuators) == len(u) and info.kind != "nonholonomic" else \
+            list(info.actuator_units)
+        if tau and all(tau):
+            per["tau"] = tau
+        for name, units in per.items():
+            arrays[name]["units"] = units
     if task.spec.lambda_d is not None:
         arrays["lambda_d"] = {"unit": info.lambda_unit, "what": "desired multiplier",
                               "labels": list(info.lambda_labels)}

@@ -109,23 +109,49 @@ class Recording:
 
     def to_xarray(self):
         """An ``xarray.Dataset`` with dimension ``t`` (s) and one labelled dimension per array
-        (``<array>_col``, coordinates from the metadata labels), each variable's ``units`` and
-        the run's identity in the attributes (the ``[data]`` extra). Write it with
-        ``ds.to_netcdf(path)`` (needs a NetCDF engine such as netCDF4 or scipy)."""
+        (``<array>_col``, coordinates from the metadata labels), the ``[data]`` extra.
+
+        Each variable has a ``long_name`` (what it is) and its unit: ``units`` when all its
+        columns share one, and always a ``<array>_unit`` coordinate with each column's unit
+        (``q`` of the wheel: m, m, rad, rad). The attributes hold the run's identity, the
+        versions, the seed, the periods, the status, fault and flags, and the plant, task and
+        controller specs and the MJCF and TOML sources as JSON text (what NetCDF stores).
+        Write it with ``ds.to_netcdf(path)`` (needs a NetCDF engine such as netCDF4 or scipy).
+        """
         import xarray as xr
 
+        meta = self.metadata
+        docs = meta.get("arrays", {})
         data = {}
         for name, a in self.arrays.items():
             if name == "t":
                 continue
             flat = a.reshape(len(a), -1)
             dim = f"{name}_col"
-            unit = self.metadata.get("arrays", {}).get(name, {}).get("unit", "")
-            data[name] = xr.DataArray(flat, dims=("t", dim), coords={dim: self._columns(name)},
-                                      attrs={"units": unit})
-        attrs = {k: str(self.metadata.get(k, "")) for k in ("example", "case", "law", "status",
-                                                            "afc_mj_version", "mujoco_version")}
-        return xr.Dataset(data, coords={"t": ("t", self.arrays["t"], {"units": "s"})}, attrs=attrs)
+            doc = docs.get(name, {})
+            unit = doc.get("unit", "")
+            units = doc.get("units")
+            if not (isinstance(units, list) and len(units) == flat.shape[1]):
+                units = [unit] * flat.shape[1]
+            attrs = {"long_name": doc.get("what") or name.replace("_", " ")}
+            if len(set(units)) == 1:
+                attrs["units"] = units[0] if units else unit
+            data[name] = xr.DataArray(flat, dims=("t", dim),
+                                      coords={dim: self._columns(name), f"{name}_unit": (dim, units)},
+                                      attrs=attrs)
+        attrs = {k: str(meta.get(k, "")) for k in ("example", "case", "law", "status", "engine",
+                                                   "controller_class", "schema", "afc_mj_version",
+                                                   "mujoco_version", "numpy_version", "python",
+                                                   "platform")}
+        for k in ("control_dt", "physics_timestep", "steps", "duration", "window", "rule_count"):
+            if isinstance(meta.get(k), int | float) and not isinstance(meta.get(k), bool):
+                attrs[k] = meta[k]
+        attrs["seed"] = "none" if meta.get("seed") is None else str(meta["seed"])
+        for k in ("plant", "task", "controller", "sources", "fault", "flags"):
+            attrs[k] = json.dumps(meta.get(k), sort_keys=True)
+        return xr.Dataset(data, coords={"t": ("t", self.arrays["t"], {"units": "s",
+                                                                       "long_name": "time"})},
+                          attrs=attrs)
 
     @classmethod
     def load(cls, path: str | Path) -> Recording:
