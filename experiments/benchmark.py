@@ -7,11 +7,14 @@ taken side by side):
   the ``compiled`` (numba) and ``reference`` (numpy) engines and of the bare physics, and
   their ratio. The bare side replays the closed loop's own controls and disturbances through
   MuJoCo's ``rollout`` (same model, same substeps, same number of steps, started from the
-  same state: MuJoCo's own cost), and the two are interleaved: each of ``--repeat`` rounds times a bare replay
-  right before each closed loop, so a load swing hits both sides of a ratio. Per side the
-  minimum and the median over the rounds; per ratio (closed over the bare replay just before
-  it) the minimum, median and maximum. A ratio below 1 cannot be real (the closed loop does
-  the bare loop's work and more) and is printed with ``noise``;
+  same state: MuJoCo's own cost), and the two are interleaved: each of ``--repeat`` rounds
+  times a bare replay right before each closed loop, so a load swing hits both sides of a
+  ratio. Per side the minimum and the median over the rounds; per ratio (closed over the bare
+  replay just before it) the minimum, median and maximum. A ratio below 1 cannot be real (the
+  closed loop does the bare loop's work and more) and is printed with ``noise``. A closed
+  loop's time per step is the difference of a run of ``--duration`` (the compiled engine: ten
+  times it) and one of a fifth of it over their difference in steps, so the per-run set-up
+  (plant, controller, fused loop) drops out;
 * the JIT cost of the compiled kernels: cold (an empty numba cache, in a fresh process) and
   warm (the cache on disk, a fresh process);
 * the wall time of ``afc-mj run paper`` (all 12 runs and all figures) with a cold and with
@@ -139,7 +142,8 @@ def paper_wall(cache_dir: str) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per timing")
+    ap.add_argument("--duration", type=float, default=5.0,
+                    help="simulated seconds per timing (the compiled engine: ten times it)")
     ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds per plant and law")
     ap.add_argument("--no-paper", action="store_true", help="skip the afc-mj run paper timing")
     ap.add_argument("--no-batch", action="store_true", help="skip the batched-engine timing")
@@ -155,12 +159,15 @@ def main() -> None:
           f"{'ratio':>18s}")
     for plant, law, run in runs():
         simulate(run, duration=0.05, engine="compiled")  # JIT and caches warm
-        bare = BareReplay(run, *replay_inputs(run, args.duration))
+        bare = BareReplay(run, *replay_inputs(run, args.duration))  # as many steps as --duration
         times = {e: {"closed": [], "bare": []} for e in ENGINES}
         for _ in range(args.repeat):  # interleaved: bare replay, closed loop, for each engine
             for engine in ENGINES:
                 times[engine]["bare"].append(bare.us_per_step())
-                times[engine]["closed"].append(closed_us(run, args.duration, engine))
+                # The compiled loop is ~50x faster: ten times the simulated time, so that the
+                # two runs whose difference is timed last long against their set-up's jitter.
+                scale = 10.0 if engine == "compiled" else 1.0
+                times[engine]["closed"].append(closed_us(run, scale * args.duration, engine))
         for engine in ENGINES:
             c, b = np.array(times[engine]["closed"]), np.array(times[engine]["bare"])
             ratio = c / b
