@@ -1051,6 +1051,20 @@ def test_out_not_writable(tmp_path, capsys):
         out.chmod(0o700)
 
 
+def test_out_that_cannot_be_a_folder_even_as_root(tmp_path, capsys):
+    """What test_out_not_writable checks, for a user whose writes chmod does not stop (root):
+    a file where the folder should be, or above it, makes --out unusable for anyone."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("x\n")
+    for out, problem in ((blocker, "is a file; expected a folder"),
+                         (blocker / "sub", "lies under the file"),
+                         (blocker / "sub" / "deeper", "lies under the file")):
+        res = call(["run", "example1", "--out", str(out), *QUICK], capsys)
+        assert res.code == 2, (out, res.err)
+        check_message(res.err, (f"{out}: --out: {problem}",))
+    assert blocker.read_text() == "x\n" and sorted(tmp_path.iterdir()) == [blocker]
+
+
 def test_overwrite_uses_a_foreign_folder_and_leaves_its_files(tmp_path, capsys):
     out = tmp_path / "out"
     _foreign(out)
@@ -1466,12 +1480,26 @@ class Cli:
         return "\n".join(self.lines)
 
     def workers(self) -> list[int]:
-        """Child processes running the same command (the pool's forked workers)."""
+        """Child processes running the same command (the pool's forked workers). A thread or a
+        child can end while it is read (its /proc entry vanishes): it is then not counted,
+        instead of failing the listing with FileNotFoundError or ProcessLookupError."""
+
+        def read(path: Path) -> bytes | None:
+            try:
+                return path.read_bytes()
+            except (FileNotFoundError, ProcessLookupError):
+                return None
+
+        base = Path(f"/proc/{self.proc.pid}")
+        try:
+            tasks = list((base / "task").iterdir())
+        except (FileNotFoundError, ProcessLookupError):
+            return []  # the command itself ended
         pids = []
-        for task in Path(f"/proc/{self.proc.pid}/task").iterdir():
-            pids += [int(p) for p in (task / "children").read_text().split()]
-        me = Path(f"/proc/{self.proc.pid}/cmdline").read_bytes()
-        return [p for p in pids if Path(f"/proc/{p}/cmdline").read_bytes() == me]
+        for task in tasks:
+            pids += [int(p) for p in (read(task / "children") or b"").split()]
+        me = read(base / "cmdline")
+        return [p for p in pids if me is not None and read(Path(f"/proc/{p}/cmdline")) == me]
 
 
 def _check_interrupted(cmd: Cli, code: int, signame: str, out: Path) -> list[str]:
