@@ -53,10 +53,11 @@ def _three_link_G_J(q):
     G3 = G0 * M3[2] * L3[2] * np.cos(a[2])
     G2 = G3 + G0 * (M3[1] + M3[2]) * L3[1] * np.cos(a[1])
     G1 = G2 + G0 * M3.sum() * L3[0] * np.cos(a[0])
-    p = (L3[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)).sum(axis=0)
+    # Joint positions o_0 = 0, o_1, o_2 and the end effector p = o_3.
+    o = np.vstack([np.zeros(2), np.cumsum(L3[:, None] * np.stack([np.cos(a), np.sin(a)], 1), 0)])
+    p = o[3]
     u = (p - CENTRE) / np.linalg.norm(p - CENTRE)
     dp = np.zeros((2, 3))  # column k: ez x (p - o_k)
-    o = np.vstack([np.zeros(2), np.cumsum(L3[:, None] * np.stack([np.cos(a), np.sin(a)], 1), 0)])
     for k in range(3):
         r = p - o[k]
         dp[:, k] = [-r[1], r[0]]

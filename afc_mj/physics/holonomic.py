@@ -58,10 +58,9 @@ def constraint_warnings(model: mujoco.MjModel, data: mujoco.MjData, rows: np.nda
         mujoco.mj_fullM(model, data, M)
         weight = np.einsum("ij,ji->i", J, np.linalg.solve(M, J.T))  # diag(J M^-1 J^T)
         approx = data.efc_diagA[rows]
-        bad = approx < DEGENERATE_WEIGHT * weight
-        for r in np.asarray(rows)[bad]:
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, int(data.efc_id[r]))
-            k = list(rows).index(r)
+        for k in np.flatnonzero(approx < DEGENERATE_WEIGHT * weight):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY,
+                                     int(data.efc_id[rows[k]]))
             out.append(f"equality {name!r}: MuJoCo's inverse weight of its row at qpos0 is "
                        f"{approx[k]:.3g}, against {weight[k]:.3g} at the keyframe (the Jacobian "
                        "vanishes at qpos0), so the reported lambda can be off by percents; use "
@@ -286,7 +285,7 @@ class HolonomicPlant(HolonomicReadings, MjPlant):
         fault = self._refresh_geometry(0.0)
         if fault is not None:
             raise self._fail("plant.free", f"{fault.detail} at the keyframe")
-        mujoco.mj_forward(self.model, self.data)
+        # _refresh_geometry's mj_fwdPosition left efc_J, efc_diagA and M of the keyframe.
         for problem in constraint_warnings(self.model, self.data, self._rows, self.control_dt):
             warnings.warn(PlantWarning(f"{self.spec.source}: plant.constraint.equalities: "
                                        f"{problem}"), stacklevel=2)
