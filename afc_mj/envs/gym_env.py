@@ -201,13 +201,18 @@ class ConstrainedEnv(gym.Env):
         obs = self.last_observation
         qpos = plant.data.qpos.copy()
         if self.plant_spec.kind == "holonomic":
-            forces = np.asarray(plant.readings().get("lambda_newton", np.zeros(plant.n_rows)))
+            forces = np.nan_to_num(np.asarray(plant.readings().get("lambda_newton",
+                                                                   np.zeros(plant.n_rows))))
+            labels = [f"{f:.1f} N" for f in forces]
             ghost = holonomic_pose(painter.plant, qpos, obs.q_ref)
         else:
-            forces = obs.lam
+            forces = np.nan_to_num(np.asarray(obs.lam, dtype=np.float64))
+            labels = [f"{m:.2f} N" for m in np.hypot(forces[0::2], forces[1::2])]
             ghost = self._ghost[1] if self._ghost is not None else None
-        return painter.render(qpos, forces=np.nan_to_num(forces), ghost_qpos=ghost,
-                              text=f"{self.plant_spec.name} t = {obs.t:.2f} s | cyan: reference")
+        lam = ", ".join(f"{v:.3g}" for v in np.nan_to_num(np.asarray(obs.lam, dtype=np.float64)))
+        return painter.render(qpos, forces=forces, labels=labels, ghost_qpos=ghost,
+                              text=f"{self.plant_spec.name} t = {obs.t:.2f} s | lambda = [{lam}] "
+                                   "| cyan: reference")
 
     def close(self):
         if self._painter is not None:
