@@ -240,3 +240,24 @@ def test_render_draws_the_lambda_arrows(monkeypatch):
         assert np.any(forces != 0)
         assert "lambda = [" in kw["text"]
         env.close()
+
+
+def test_record_video_writes_an_mp4(tmp_path):
+    """The [gym] extra brings moviepy, so Gymnasium's RecordVideo works on a -v1 environment."""
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    from afc_mj.render import RenderError, gl_backend
+
+    try:
+        gl_backend()
+    except RenderError as err:
+        pytest.skip(f"no headless OpenGL: {err}")
+    env = RecordVideo(gymnasium.make("afc_mj/ArmCircle-v1", render_mode="rgb_array", width=160,
+                                     height=120), str(tmp_path), episode_trigger=lambda k: True)
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.zeros(2, dtype=np.float32))
+    env.close()
+    (video,) = tmp_path.glob("*.mp4")
+    assert video.read_bytes()[4:8] == b"ftyp"  # an MP4 container
