@@ -15,7 +15,8 @@ import math
 from dataclasses import dataclass, replace
 
 from .control.fuzzy import Membership
-from .specs.controller import AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
+from .specs.controller import (AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec,
+                               SlidingSpec)
 from .specs.task import DisturbanceSpec, InitialState, ReferenceSpec, SurfaceSpec, TaskSpec
 
 SOURCE = "afc_mj/paper.py"
@@ -93,9 +94,16 @@ EXAMPLE2_ADAPTATION = AdaptationSpec(gamma=10.0, projection="hard",
                                      bounds=(("Theta", 1600.0), ("inertia", 1600.0)))
 
 
+# Not the paper's: the sliding_mode baseline's switching term on the wheel (SlidingSpec's rule).
+# No gravity; A_R |zeta1| <~ 3 N m (A_R = diag(3, 1)), |R^T d| <= 1 N m: eta = 5 N m (N m of the
+# wheel's torques). a_min = I_phi = 1 kg m^2 and k0 = 20: phi = 0.012 rad/s gives
+# (20 + 5 / 0.012) 1 ms / 1 = 0.44.
+EXAMPLE2_SLIDING = SlidingSpec(eta=5.0, phi=0.012)
+
+
 def _wheel(law: str, p: float, k0: float) -> ControllerSpec:
     return ControllerSpec(law=law, gains=Gains(p=p, k0=k0), adaptation=EXAMPLE2_ADAPTATION,
-                          partition=EXAMPLE2_PARTITION, source=SOURCE)
+                          partition=EXAMPLE2_PARTITION, sliding=EXAMPLE2_SLIDING, source=SOURCE)
 
 
 # ----------------------------------------------------------------------------- the table

@@ -663,7 +663,8 @@ CASES: dict[str, tuple] = {
 
     # --- [controller] ------------------------------------------------------------------------
     "ctrl-law-unknown": (field_case("three", [('law = "fuzzy"', 'law = "lqr"')], "controller.law",
-                                    "must be one of 'fuzzy', 'pd', 'regressor', got 'lqr'"),),
+                                    "must be one of 'fuzzy', 'pd', 'regressor', 'computed_torque', "
+                                    "'sliding_mode', 'rbf', got 'lqr'"),),
     "ctrl-law-number": (field_case("three", [('law = "fuzzy"', 'law = 3')], "controller.law",
                                    "expected a non-empty string, got 3"),),
     "ctrl-name-path": (field_case("three", [('law = "fuzzy"', 'law = "fuzzy"\nname = "a/b"')],

@@ -99,7 +99,7 @@ def test_plant_run_columns_are_documented_too(tmp_path):
                          "--no-plots", "--out", str(tmp_path)]) == 0
         with open(tmp_path / plant / "metrics.csv") as f:
             rows = list(csv.DictReader(f))
-        assert [r["law"] for r in rows] == ["fuzzy", "pd"]  # no regressor supplied
+        assert [r["law"] for r in rows] == ["fuzzy", "pd", "sliding_mode", "rbf"]  # no regressor
         documented = _documented_columns()
         assert not [c for c in rows[0] if not _matches(c, documented)]
 

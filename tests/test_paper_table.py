@@ -40,6 +40,7 @@ from afc_mj.specs import (
     PartitionSpec,
     ReferenceSpec,
     SetsSpec,
+    SlidingSpec,
     SurfaceSpec,
     TaskSpec,
     load_file,
@@ -197,9 +198,12 @@ def _expected_controller(law, p, k0, k_lambda, example):
     # force_mode: not in the paper. The printed law lambda_c = lambda_d - k_lambda (lambda -
     # lambda_d) (l. 649) is an algebraic loop on a rigid constraint; "implicit" is its
     # discrete solution (afc_mj.control.force, tests/test_force_law.py).
+    # sliding: not in the paper either; the sliding_mode baseline's switching term on each
+    # example's plant (afc_mj.specs.controller.SlidingSpec's defaults for the arm).
+    sliding = SlidingSpec() if example == "example1" else SlidingSpec(eta=5.0, phi=0.012)
     return ControllerSpec(law=law, gains=Gains(p=p, k0=k0, k_lambda=k_lambda),
                           adaptation=adaptation, partition=partition, force_mode="implicit",
-                          name="", source=SOURCE)
+                          sliding=sliding, name="", source=SOURCE)
 
 
 def _ids(rows):

@@ -215,7 +215,8 @@ BAD_FILES = [
      None, r"controller.partition.velocity.q2: 'q2' is not a free coordinate of plant "
            r"'arm_circle' \['q1'\]"),
     ("arm_circle", {'law = "fuzzy"': 'law = "lqr"'}, None,
-     "controller.law: must be one of 'fuzzy', 'pd', 'regressor', got 'lqr'"),
+     "controller.law: must be one of 'fuzzy', 'pd', 'regressor', 'computed_torque', "
+     "'sliding_mode', 'rbf', got 'lqr'"),
     ("arm_circle", {"bounds = { ML = 200.0, CL = 400.0, GL = 200.0, masses = 200.0 }":
                     "bounds = { ML = 200.0, CL = 400.0 }"}, None,
      "controller.adaptation.bounds: the fuzzy law on plant 'arm_circle' needs M_theta for group 'GL'"),
@@ -312,7 +313,8 @@ def test_controller_file_on_the_three_link_arm_from_the_cli(tmp_path):
 
 def test_law_name_takes_the_plant_files_gains():
     p, t, cs = plant_specs("three_link_arm", None, "all")
-    assert [c.law for c in cs] == ["fuzzy", "pd"] and all(c.gains.k0 == 40.0 for c in cs)
+    assert [c.law for c in cs] == ["fuzzy", "pd", "sliding_mode", "rbf"]  # no regressor supplied
+    assert all(c.gains.k0 == 40.0 for c in cs)
     p, t, cs = plant_specs("arm_circle", None, "pd")  # the paper's plant: Case 2's gains
     assert t == paper.EXAMPLE1_TASK and cs[0].gains == paper.case("case2").controller.gains
 

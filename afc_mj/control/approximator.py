@@ -12,6 +12,10 @@
   where ``y_m`` is the normalized basis over the position sets (``R_m`` rules) and ``y_c``
   the basis over the position x velocity sets (``R_c`` rules). ``I ⊗ y^T`` gives each output
   its own weights, as ``Y_ML = [[Y_m, 0], [0, Y_m]]`` in Example 1.
+* :class:`PartitionedRBFApproximator` is the adaptive RBF network of the same structure
+  (Sanner & Slotine 1992; Ge, Lee & Harris 1998): the same blocks, inputs and grid of
+  centres, with the unnormalized Gaussian basis
+  ``phi_l(x) = prod_i exp(-((x_i - c_il) / sigma_i)^2)`` in place of ``y_m``, ``y_c``.
 * The classical regressors of the baselines are in :mod:`afc_mj.control.regressors`.
 
 Each approximator lists its parameter *groups*: the slices of ``theta`` that get their own
@@ -27,7 +31,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .fuzzy import FuzzyPartition, grid_basis
+from .fuzzy import FuzzyPartition, Membership, grid_basis
 from .projection import Projection
 
 
@@ -185,3 +189,58 @@ class PartitionedFuzzyApproximator:
                 vals = y_m
             Y[rows, cols] = np.concatenate([vals] * self.n_out)  # the same entries on every output
         return Y
+
+
+def rbf_partition(partition: FuzzyPartition) -> FuzzyPartition:
+    """The Gaussian RBF units of one input, placed on a fuzzy partition's centres.
+
+    One unit ``exp(-((x - c_j) / sigma)^2)`` per fuzzy set, ``c_j`` its centre (shoulders
+    included), all with the width ``sigma = (max c - min c) / (count - 1)``, the mean spacing
+    of the centres (the spacing ``h`` of a uniform partition): neighbouring units cross at
+    ``exp(-1/4) = 0.78``. The units do not sum to 1 (the fuzzy basis does): on five uniform
+    centres the sum is 1.77 (``sqrt(pi)``) in the middle, 1.39 at the end centres and 0.39 one
+    spacing beyond them.
+    Stored as gaussian memberships of slope ``1 / sigma^2``. Needs two distinct centres.
+    """
+    centers = np.array([m.center for m in partition.memberships])
+    spread = float(centers.max() - centers.min())
+    if len(centers) < 2 or not spread > 0:
+        raise ValueError(f"an RBF input needs at least two distinct centres, got {centers.tolist()}")
+    sigma = spread / (len(centers) - 1)
+    return FuzzyPartition([Membership("gaussian", float(c), 1.0 / sigma**2, f"rbf {c:g}")
+                           for c in centers])
+
+
+class PartitionedRBFApproximator(PartitionedFuzzyApproximator):
+    """Adaptive RBF network with the structure of Sec. V's partitioned approximator.
+
+    Sanner & Slotine, "Gaussian networks for direct adaptive control", IEEE TNN 3(6), 1992;
+    Ge, Lee & Harris, *Adaptive Neural Network Control of Robotic Manipulators*, 1998, ch. 3-4:
+    ``Fhat = Y_M theta_M + Y_C theta_C + Y_G theta_G`` with the blocks, outputs, groups and
+    column layout of :class:`PartitionedFuzzyApproximator` (eqs. (51)-(53)), but ``y_m`` and
+    ``y_c`` are unnormalized Gaussian grids,
+    ``phi_l(x) = prod_i exp(-((x_i - c_il) / sigma_i)^2)``, over the same inputs and the same
+    grid of centres (:func:`rbf_partition` gives the centres and the widths ``sigma_i``).
+    Unlike the fuzzy basis, ``sum_l phi_l`` is not 1 and falls to 0 away from the centres.
+
+    Takes the fuzzy partitions as :class:`PartitionedFuzzyApproximator` does; the update law,
+    projection and bounds are unchanged (built-in: the fuzzy law's gains and bounds).
+    """
+
+    def __init__(self, *, n_out: int, n_free: int,
+                 position_sets: Sequence[tuple[int, FuzzyPartition]],
+                 velocity_sets: Sequence[tuple[int, FuzzyPartition]],
+                 blocks: dict[str, BlockSpec], joint: BlockSpec | None = None,
+                 suffix: str = "L"):
+        super().__init__(n_out=n_out, n_free=n_free,
+                         position_sets=[(i, rbf_partition(s)) for i, s in position_sets],
+                         velocity_sets=[(i, rbf_partition(s)) for i, s in velocity_sets],
+                         blocks=blocks, joint=joint, suffix=suffix)
+
+    def basis(self, q1: np.ndarray, qd1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(y_m, y_c)``: unnormalized Gaussian grids over the positions and positions x velocities."""
+        y_m = grid_basis(self._pos_sets, q1[self._pos_idx], normalized=False)
+        if not self._vel_sets:
+            return y_m, y_m
+        y_v = grid_basis(self._vel_sets, qd1[self._vel_idx], normalized=False)
+        return y_m, np.multiply.outer(y_m, y_v).ravel()

@@ -8,21 +8,47 @@
   names a built-in regressor (``plant.regressor``, see :data:`REGRESSORS`); its constants
   are measured from the plant's MJCF, not taken from the paper.
 
+The field's standard controllers, as configurations of the same two law classes:
+
+* ``computed_torque``: computed torque in the reduced coordinates with force feedback
+  (McClamroch & Wang, "Feedback stabilization and tracking of constrained robots", IEEE TAC
+  33(5), 1988), with the EXACT model: the oracle upper bound. The plant's regressor with
+  ``theta`` fixed at the plant's true parameters ``theta*`` (:data:`TRUE_PARAMETERS`,
+  measured from the built plant's ``MjModel``, which carries any model-error scale
+  ``PlantSpec.scale``: the oracle knows the true plant) and no update law:
+  ``tau = Y1 theta* - k0 E xbar2 - J^T lambda_c`` ((23) with the exact regressor term),
+  ``tau = (R^T B)^{-1} (Y2 theta* - k0 xbar2)`` on rolling plants. With ``F = Y theta*``
+  exact, ``L^T`` of the closed loop is ``L^T M L (xbar2' + k0 xbar2) = L^T d``: the error
+  obeys ``e'' + (p + k0 / m_L) e' + (p k0 / m_L) e = L^T d / m_L`` with ``m_L = L^T M L``
+  (for ``L^T E = I``). Where the plant has no regressor it is not available.
+* ``sliding_mode``: a robust sliding-mode law with a boundary layer (Slotine & Li, *Applied
+  Nonlinear Control*, 1991, ch. 7; Slotine, Int. J. Control 42(6), 1985) on the paper's
+  sliding variable ``s = xbar2`` (16): ``tau = -k0 E s - eta E sat(s / phi) - J^T lambda_c``,
+  on rolling plants ``u = -k0 s - eta sat(s / phi)``, ``tau = (R^T B)^{-1} u``; ``sat``
+  clips to ``[-1, 1]`` per component. No model, no adaptation. ``eta`` and ``phi`` from
+  ``[controller.sliding]``. Every plant.
+* ``rbf``: the adaptive RBF network of the same structure as Sec. V's approximator
+  (:class:`~afc_mj.control.approximator.PartitionedRBFApproximator`, Ge, Lee & Harris 1998;
+  Sanner & Slotine 1992): the fuzzy law with the unnormalized Gaussian basis, the same
+  centres, update law, gains and bounds. Every plant.
+
 A factory of the same shape, ``factory(plant, task_spec, controller_spec) -> Controller``,
 is how users plug in their own laws.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
+import mujoco
 import numpy as np
 
-from ..specs.controller import ControllerSpec, SetsSpec
+from ..specs.controller import LAWS, ControllerSpec, SetsSpec
 from ..specs.errors import SpecError, spec_error
 from ..specs.plant import PlantSpec
 from ..specs.task import TaskSpec
-from .approximator import BlockSpec, PartitionedFuzzyApproximator
+from .approximator import BlockSpec, PartitionedFuzzyApproximator, PartitionedRBFApproximator
 from .force import ForceFeedback
 from .fuzzy import FuzzyPartition
 from .laws import HolonomicController, NonholonomicController
@@ -43,7 +69,7 @@ def _need_bound(spec: ControllerSpec, group: str, plant: PlantSpec) -> float:
     return b
 
 
-def _two_link_arm(plant, spec: ControllerSpec):
+def _two_link_arm(plant, spec: ControllerSpec, *, fixed: bool = False):
     from ..physics.arm import two_link_constants  # measured from the MJCF at build time
 
     if plant.spec.kind != "holonomic" or plant.n != 2:
@@ -52,16 +78,46 @@ def _two_link_arm(plant, spec: ControllerSpec):
     c = two_link_constants(plant)
     return ArmRegressor(l1=c["l1"], l2=c["l2"], q2_star=c["q2_star"], g=c["g"],
                         gamma=spec.adaptation.gamma,
-                        projection=_projection(spec, _need_bound(spec, "masses", plant.spec)))
+                        projection=None if fixed else
+                        _projection(spec, _need_bound(spec, "masses", plant.spec)))
 
 
-def _diagonal_inertia(plant, spec: ControllerSpec):
+def _diagonal_inertia(plant, spec: ControllerSpec, *, fixed: bool = False):
     if plant.spec.kind != "nonholonomic":
         raise spec_error(plant.spec.source, "plant.regressor", "'diagonal_inertia' fits a "
                          f"nonholonomic plant; {plant.spec.name!r} is holonomic")
     return DiagonalInertiaRegressor(n_free=plant.info.kappa, gamma=spec.adaptation.gamma,
-                                    projection=_projection(spec, _need_bound(spec, "inertia",
-                                                                             plant.spec)))
+                                    projection=None if fixed else
+                                    _projection(spec, _need_bound(spec, "inertia", plant.spec)))
+
+
+def _two_link_masses(plant) -> np.ndarray:
+    """``Theta* = [m1, m2]`` (kg): the masses of the bodies the two joints move.
+
+    Exact for point masses at the link tips (``models/arm_circle.xml``, ``arm_ring.xml``): the
+    bodies' 1e-9 kg m^2 inertias about their centres, which (60) leaves out, make ``Y Theta*``
+    differ from MuJoCo's ``M L zeta1 + C L zeta2 + G`` by about 3e-9 |zeta1| N m
+    (``tests/test_baselines.py`` measures it)."""
+    m = plant.model
+    return np.array([float(m.body_mass[m.jnt_bodyid[j]]) for j in plant.joint_ids])
+
+
+def _rolling_inertia(plant) -> np.ndarray:
+    """``Theta* = diag(A_R)`` with ``A_R = R^T M R`` (kg m^2) at the plant's keyframe.
+
+    ``M`` is MuJoCo's joint-space inertia on ``q`` and ``R`` the plant's rolling basis, both on
+    a scratch copy of the plant's data (the plant itself is not touched). For the wheel
+    ``A_R = diag(m + I_theta, I_phi)`` (r = 1; the 1e-9 kg carriages add to the first entry)
+    and its off-diagonal entries are zero, so the regressor ``diag(zeta1) Theta*`` is exact."""
+    probe = copy.copy(plant)
+    probe.data = d = mujoco.MjData(plant.model)
+    if plant.keyframe is not None:
+        mujoco.mj_resetDataKeyframe(plant.model, d, plant.keyframe)
+    mujoco.mj_forward(plant.model, d)
+    full = np.zeros((plant.model.nv, plant.model.nv))
+    mujoco.mj_fullM(plant.model, d, full)
+    R = probe.R()
+    return np.diag(R.T @ full[np.ix_(plant.vadr, plant.vadr)] @ R).copy()
 
 
 # Above this many fuzzy weights a partition is refused: Y alone would need MAX_WEIGHTS x n_out
@@ -73,6 +129,11 @@ REGRESSORS: dict[str, Callable] = {
     "two_link_arm": _two_link_arm,
     # Example 2: R^T H = diag(Theta) zeta1 with Theta = [m + I_theta, I_phi].
     "diagonal_inertia": _diagonal_inertia,
+}
+# The true Theta* of each regressor on a built plant, for the computed-torque law.
+TRUE_PARAMETERS: dict[str, Callable[..., np.ndarray]] = {
+    "two_link_arm": _two_link_masses,
+    "diagonal_inertia": _rolling_inertia,
 }
 
 
@@ -113,18 +174,14 @@ def fuzzy_inputs(plant: PlantSpec, task: TaskSpec, spec: ControllerSpec):
 
 
 def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
-    """``Y`` and its parameter groups for ``spec.law`` on ``plant``, or None for ``pd``."""
+    """``Y`` and its parameter groups for ``spec.law`` on ``plant``, or None for ``pd`` and
+    ``sliding_mode``; for ``computed_torque`` the regressor without parameter groups."""
     pspec: PlantSpec = plant.spec
-    if spec.law == "pd":
+    if spec.law in ("pd", "sliding_mode"):
         return None
-    if spec.law == "regressor":
-        if pspec.regressor is None:
-            raise spec_error(pspec.source, "plant.regressor", f"plant {pspec.name!r} supplies no "
-                             "regressor, so the 'regressor' controller is not available")
-        if pspec.regressor not in REGRESSORS:
-            raise spec_error(pspec.source, "plant.regressor", f"unknown regressor "
-                             f"{pspec.regressor!r}; known: {', '.join(REGRESSORS)}")
-        return REGRESSORS[pspec.regressor](plant, spec)
+    if spec.law in ("regressor", "computed_torque"):
+        _check_regressor(pspec, spec.law)
+        return REGRESSORS[pspec.regressor](plant, spec, fixed=spec.law == "computed_torque")
     holonomic = pspec.kind == "holonomic"
     suffix = "L" if holonomic else "R"
     a = spec.adaptation
@@ -152,8 +209,9 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
     else:
         blocks = {b: BlockSpec(a.gamma, _projection(spec, _need_bound(spec, b + suffix, pspec)))
                   for b in letters}
+    kind = PartitionedRBFApproximator if spec.law == "rbf" else PartitionedFuzzyApproximator
     try:
-        return PartitionedFuzzyApproximator(
+        return kind(
             n_out=len(pspec.joints) if holonomic else len(pspec.free), n_free=len(pspec.free),
             position_sets=position, velocity_sets=velocity, blocks=blocks, joint=joint,
             suffix=suffix)
@@ -161,9 +219,23 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
         raise spec_error(spec.source, "controller.partition", str(err)) from None
 
 
+def _check_regressor(pspec: PlantSpec, law: str) -> None:
+    if pspec.regressor is None:
+        raise spec_error(pspec.source, "plant.regressor", f"plant {pspec.name!r} supplies no "
+                         f"regressor, so the {law!r} controller is not available")
+    if pspec.regressor not in REGRESSORS:
+        raise spec_error(pspec.source, "plant.regressor", f"unknown regressor "
+                         f"{pspec.regressor!r}; known: {', '.join(REGRESSORS)}")
+
+
+# Laws that need the plant's regressor (plant.regressor).
+NEEDS_REGRESSOR = ("regressor", "computed_torque")
+
+
 def available_laws(plant: PlantSpec) -> list[str]:
-    """Built-in laws that can run on ``plant`` (``regressor`` only where it supplies one)."""
-    return [law for law in ("fuzzy", "pd", "regressor") if law != "regressor" or plant.regressor]
+    """Built-in laws that can run on ``plant``, in :data:`LAWS` order (``regressor`` and
+    ``computed_torque`` only where it supplies a regressor)."""
+    return [law for law in LAWS if law not in NEEDS_REGRESSOR or plant.regressor]
 
 
 ENGINES = ("compiled", "reference")
@@ -191,15 +263,21 @@ def build_controller(plant, task: TaskSpec, spec: ControllerSpec, *, engine: str
 def _reference_controller(plant, task: TaskSpec, spec: ControllerSpec):
     info = plant.info
     approximator = make_approximator(plant, task, spec)
+    options = {
+        "theta_init": (TRUE_PARAMETERS[plant.spec.regressor](plant)
+                       if spec.law == "computed_torque" else None),
+        "sliding": spec.sliding if spec.law == "sliding_mode" else None,
+    }
     if plant.spec.kind == "holonomic":
         force = ForceFeedback(spec.gains.k_lambda, mode=spec.force_mode)
         return HolonomicController(free=info.free_index, gains=spec.gains, force=force, n=info.n,
                                    n_rows=info.n_lambda, approximator=approximator,
-                                   dt=info.control_dt)
+                                   dt=info.control_dt, **options)
     RtB = info.B[list(info.free_index)]
     try:
         RtB_inv = np.linalg.inv(RtB)
     except np.linalg.LinAlgError:
         raise SpecError(f"{plant.spec.source}: plant.actuators: R^T B is singular") from None
     return NonholonomicController(free=info.free_index, gains=spec.gains,
-                                  approximator=approximator, dt=info.control_dt, RtB_inv=RtB_inv)
+                                  approximator=approximator, dt=info.control_dt, RtB_inv=RtB_inv,
+                                  **options)

@@ -4,12 +4,14 @@ kernels of :mod:`afc_mj.control.kernels`.
 :func:`compile_controller` takes a built :class:`~afc_mj.control.laws.HolonomicController`
 (Theorem 3.1, eq. (23)) or :class:`~afc_mj.control.laws.NonholonomicController` (Corollary
 4.1, eqs. (47)-(48)) and copies every parameter it uses (the fuzzy partitions and block
-layout of a :class:`~afc_mj.control.approximator.PartitionedFuzzyApproximator`, or an
+layout of a :class:`~afc_mj.control.approximator.PartitionedFuzzyApproximator` or of the RBF
+network :class:`~afc_mj.control.approximator.PartitionedRBFApproximator`, or an
 :class:`~afc_mj.control.regressors.ArmRegressor` /
 :class:`~afc_mj.control.regressors.DiagonalInertiaRegressor`, or none; the parameter
 groups' slices, gains and projections; ``p``, ``k0``, ``dt``, ``E``, ``(R^T B)^{-1}``, the
-force feedback's ``k_lambda`` and mode) into arrays, together with its current state
-(``theta``, projection activity, the force feedback's last command). The returned object
+force feedback's ``k_lambda`` and mode, the sliding-mode term's ``eta``, ``phi``, the reset
+weights ``theta_init``) into arrays, together with its current state (``theta``, projection
+activity, the force feedback's last command). The returned object
 follows the same controller protocol (``reset``, ``control``, ``diagnostics``,
 ``diagnostics_schema``, ``rule_count``, ``theta``, ``free``) and gives the same numbers up to
 the summation order of the sums the reference leaves to BLAS (a few ulps per step).
@@ -29,7 +31,7 @@ import time
 import numpy as np
 
 from . import kernels as K
-from .approximator import PartitionedFuzzyApproximator
+from .approximator import PartitionedFuzzyApproximator, PartitionedRBFApproximator
 from .force import ForceFeedback
 from .laws import HolonomicController, NonholonomicController
 from .projection import HardProjection, SmoothProjection
@@ -48,7 +50,7 @@ def _encode_approximator(approx) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
         spec[K.SPEC_KIND] = K.NONE
         return spec, inputs, coef, 0
     kind = type(approx)
-    if kind is PartitionedFuzzyApproximator:
+    if kind is PartitionedFuzzyApproximator or kind is PartitionedRBFApproximator:
         rows, table = [], []
         for idx, partition in (*zip(approx._pos_idx, approx._pos_sets, strict=True),
                                *zip(approx._vel_idx, approx._vel_sets, strict=True)):
@@ -72,6 +74,7 @@ def _encode_approximator(approx) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
         spec[K.SPEC_N_POS] = len(approx._pos_sets)
         spec[K.SPEC_N_VEL] = len(approx._vel_sets)
         spec[K.SPEC_MAX_SETS] = int(inputs[:, 2].max())
+        spec[K.SPEC_UNNORMALIZED] = int(kind is PartitionedRBFApproximator)
         return spec, inputs, coef, approx.n_out
     if kind is ArmRegressor:
         q2s = approx.q2s
@@ -88,7 +91,8 @@ def _encode_approximator(approx) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
         return spec, inputs, coef, approx.n_params
     raise TypeError(
         f"compile_controller: no compiled kernel for approximator type {kind.__qualname__!r} "
-        "(known: PartitionedFuzzyApproximator, ArmRegressor, DiagonalInertiaRegressor, or None); "
+        "(known: PartitionedFuzzyApproximator, PartitionedRBFApproximator, ArmRegressor, "
+        "DiagonalInertiaRegressor, or None); "
         "use the reference controller for it"
     )
 
@@ -130,9 +134,13 @@ class _CompiledTracking:
         n_params = int(self._spec[K.SPEC_N_PARAMS])
         self._groups_i, self._groups_f = _encode_groups(self.groups, n_params)
         self._theta = np.array(ctrl.theta, dtype=float)
-        if self._theta.shape != (n_params,):
-            raise ValueError(f"controller theta has shape {self._theta.shape}, "
-                             f"its approximator {n_params} parameters")
+        self._theta_init = np.array(ctrl.theta_init, dtype=float)
+        if self._theta.shape != (n_params,) or self._theta_init.shape != (n_params,):
+            raise ValueError(f"controller theta has shape {self._theta.shape} (theta_init "
+                             f"{self._theta_init.shape}), its approximator {n_params} parameters")
+        sliding = ctrl.sliding
+        # law[5:7] of the kernels: eta = 0 leaves the switching term out.
+        self._switch = (0.0, 0.0) if sliding is None else (float(sliding.eta), float(sliding.phi))
         self._active = np.array(ctrl.projection_active, dtype=bool)
         self._norms = np.zeros(len(self.groups))
 
@@ -158,10 +166,16 @@ class _CompiledTracking:
         """Per group: whether the last update projected or was rescaled (live state array)."""
         return self._active
 
+    @property
+    def theta_init(self) -> np.ndarray:
+        """The weights :meth:`reset` restores (the reference's ``theta_init``; a copy)."""
+        return self._theta_init.copy()
+
     def reset(self, theta0: np.ndarray | None = None) -> None:
-        """Restore the initial state; ``theta0`` defaults to zero (Sec. VI: ``theta(0) = 0``)."""
+        """Restore the initial state; ``theta0`` defaults to ``theta_init``, zero unless the
+        reference was given one (Sec. VI: ``theta(0) = 0``)."""
         if theta0 is None:
-            self._theta[:] = 0.0
+            self._theta[:] = self._theta_init
         else:
             self.theta = theta0
         self._active[:] = False
@@ -207,8 +221,8 @@ class CompiledHolonomicController(_CompiledTracking):
         self.force = force
         k_lambda = float(force.k_lambda)
         # The implicit gain exactly as ForceFeedback computes it.
-        self._law = np.array([ctrl.gains.p, ctrl.gains.k0, self.dt, k_lambda, k_lambda / (1.0 + k_lambda)],
-                             dtype=float)
+        self._law = np.array([ctrl.gains.p, ctrl.gains.k0, self.dt, k_lambda, k_lambda / (1.0 + k_lambda),
+                              *self._switch], dtype=float)
         self._literal = force.mode == "literal"
         last = getattr(force, "_last_command", None)
         self._force_last = np.zeros(self.n_rows) if last is None else np.array(last, dtype=float)
@@ -268,7 +282,7 @@ class CompiledNonholonomicController(_CompiledTracking):
             raise ValueError(f"approximator has {self._n_out} outputs, the nonholonomic law needs "
                              f"kappa = {kappa}")
         self.RtB_inv = np.array(ctrl.RtB_inv, dtype=float)
-        self._law = np.array([ctrl.gains.p, ctrl.gains.k0, self.dt, 0.0, 0.0], dtype=float)
+        self._law = np.array([ctrl.gains.p, ctrl.gains.k0, self.dt, 0.0, 0.0, *self._switch], dtype=float)
         self._work = np.zeros(K.step_work_size(self._spec, kappa, kappa))
         self._kappa = kappa
 
@@ -342,6 +356,8 @@ def compile_all() -> float:
     K.membership(0.3, sets[:3], mu)
     K.basis(0.3, sets[:3], mu)
     K.grid_basis(f1, inputs, sets, mu, out)
+    K.grid_basis(f1, inputs, sets, mu, out, False)
+    K.switching(f1, 1.0, 0.5, np.zeros(2))
     q1, zeta = np.array([0.3]), np.array([0.2])
     y_m, y_v, y_c = np.zeros(3), np.zeros(2), np.zeros(6)
     K.fuzzy_features(spec, inputs, sets, q1, q1, mu, y_m, y_v, y_c)
@@ -363,7 +379,10 @@ def compile_all() -> float:
     K.tracking_errors(np.zeros(n), np.zeros(n), z[0], z[1], z[2], np.zeros(kappa, dtype=np.int64), 2.0,
                       *z[3:])
     # The two laws, with every approximator kind (one specialization each, all branches run).
-    law = np.array([2.0, 20.0, 1e-3, 40.0, 40.0 / 41.0])
+    law = np.array([2.0, 20.0, 1e-3, 40.0, 40.0 / 41.0, 0.0, 0.0])
+    sliding = np.array([2.0, 20.0, 1e-3, 40.0, 40.0 / 41.0, 5.0, 0.1])
+    rbf = spec.copy()
+    rbf[K.SPEC_UNNORMALIZED] = 1
     free = np.zeros(kappa, dtype=np.int64)
     none = np.zeros(K.SPEC_SIZE, dtype=np.int64)
     none[[K.SPEC_START_M, K.SPEC_START_C, K.SPEC_START_G]] = -1
@@ -374,20 +393,25 @@ def compile_all() -> float:
     arm_coef = np.array([[1.0, 1.0, 0.5, 9.81, np.cos(0.5), np.sin(0.5)]])
     no_inputs, no_coef = np.zeros((0, 3), dtype=np.int64), np.zeros((0, 3))
     no_gi, no_gf = groups_i[:0].copy(), groups_f[:0].copy()
-    cases = ((spec, inputs, sets, groups_i, groups_f),
-             (arm, no_inputs, arm_coef, np.array([[0, 2, K.HARD]], dtype=np.int64), groups_f[1:].copy()),
-             (none, no_inputs, no_coef, no_gi, no_gf))
-    for s, inp, c, gi, gf in cases:
+    cases = ((spec, inputs, sets, groups_i, groups_f, law),
+             (rbf, inputs, sets, groups_i, groups_f, law),
+             (arm, no_inputs, arm_coef, np.array([[0, 2, K.HARD]], dtype=np.int64), groups_f[1:].copy(), law),
+             (arm, no_inputs, arm_coef, no_gi, no_gf, law),
+             (none, no_inputs, no_coef, no_gi, no_gf, law),
+             (none, no_inputs, no_coef, no_gi, no_gf, sliding))
+    for s, inp, c, gi, gf, lw in cases:
         K.holonomic_step(np.zeros(n), np.zeros(n), np.array([np.nan]), np.zeros(kappa), np.zeros(kappa),
-                         np.zeros(kappa), np.ones(m), np.ones((m, n)), np.ones((n, kappa)), free, law,
+                         np.zeros(kappa), np.ones(m), np.ones((m, n)), np.ones((n, kappa)), free, lw,
                          False, np.ones((n, kappa)), s, inp, c, gi, gf, np.full(s[K.SPEC_N_PARAMS], 0.1),
                          np.zeros(len(gi), dtype=bool), np.zeros(m), np.zeros(m),
                          np.zeros(K.step_work_size(s, kappa, n)), np.zeros(n))
-    cases = ((diag, no_inputs, no_coef, np.array([[0, 1, K.SMOOTH]], dtype=np.int64), groups_f[:1].copy()),
-             (none, no_inputs, no_coef, no_gi, no_gf))
-    for s, inp, c, gi, gf in cases:
+    diag_gi = np.array([[0, 1, K.SMOOTH]], dtype=np.int64)
+    cases = ((diag, no_inputs, no_coef, diag_gi, groups_f[:1].copy(), law),
+             (none, no_inputs, no_coef, no_gi, no_gf, law),
+             (none, no_inputs, no_coef, no_gi, no_gf, sliding))
+    for s, inp, c, gi, gf, lw in cases:
         K.nonholonomic_step(np.zeros(n), np.zeros(n), np.zeros(kappa), np.zeros(kappa), np.zeros(kappa),
-                            free, law, np.eye(kappa), s, inp, c, gi, gf, np.full(s[K.SPEC_N_PARAMS], 0.1),
+                            free, lw, np.eye(kappa), s, inp, c, gi, gf, np.full(s[K.SPEC_N_PARAMS], 0.1),
                             np.zeros(len(gi), dtype=bool), np.zeros(K.step_work_size(s, kappa, kappa)),
                             np.zeros(kappa))
     return time.perf_counter() - t0

@@ -121,16 +121,23 @@ class FuzzyPartition:
         return cls(ms)
 
 
-def grid_basis(sets: Sequence[FuzzyPartition], x: Sequence[float]) -> np.ndarray:
+def grid_basis(sets: Sequence[FuzzyPartition], x: Sequence[float], *,
+               normalized: bool = True) -> np.ndarray:
     """Normalized basis of the full rule grid over several inputs (Kronecker order).
 
     ``xi_{i1..ik}(x) = prod_j mu_{j,ij}(x_j) / sum over all rules``; because the rule grid is
     complete the denominator factorizes, so this is ``kron(basis_1(x_1), ..., basis_k(x_k))``.
+    With ``normalized=False`` the products ``prod_j mu_{j,ij}(x_j)`` themselves, the
+    unnormalized grid of the RBF network (:class:`afc_mj.control.approximator.PartitionedRBFApproximator`).
     Shape ``(prod len(sets),)``.
     """
     if len(sets) != len(x):
         raise ValueError(f"{len(sets)} fuzzy inputs but {len(x)} values")
-    out = sets[0].basis(x[0])
+
+    def one(s: FuzzyPartition, xi: float) -> np.ndarray:
+        return s.basis(xi) if normalized else s.membership(xi)
+
+    out = one(sets[0], x[0])
     for s, xi in zip(sets[1:], x[1:], strict=True):
-        out = np.multiply.outer(out, s.basis(xi)).ravel()  # kron of 1-D arrays
+        out = np.multiply.outer(out, one(s, xi)).ravel()  # kron of 1-D arrays
     return out

@@ -21,11 +21,17 @@ Encodings (all integer arrays are int64, all real arrays float64):
   (Kronecker) order.
 * An approximator is ``spec`` (int header, see the ``SPEC_*`` offsets), ``inputs`` (position
   inputs first, then velocity inputs) and ``coef`` (``sets`` for :data:`FUZZY`; one row
-  ``[l1, l2, q2*, g, cos q2*, sin q2*]`` for :data:`ARM`; unused otherwise).
+  ``[l1, l2, q2*, g, cos q2*, sin q2*]`` for :data:`ARM`; unused otherwise). A :data:`FUZZY`
+  spec with ``spec[SPEC_UNNORMALIZED] = 1`` is the RBF network: the same grids of the
+  memberships, without the normalization of (2).
 * Parameter groups are ``groups_i`` of shape ``(n_groups, 3)``, rows ``[start, stop,
   projection code]`` (a slice of theta; :data:`SMOOTH` or :data:`HARD`), and ``groups_f``
   of shape ``(n_groups, 3)``, rows ``[gamma, bound M_theta, delta]`` (delta unused for hard).
-* ``law`` is ``[p (1/s), k0, dt (s), k_lambda, k_lambda / (1 + k_lambda)]``.
+* ``law`` is ``[p (1/s), k0, dt (s), k_lambda, k_lambda / (1 + k_lambda), eta, phi (rad/s)]``:
+  ``eta > 0`` adds the sliding-mode switching term ``- eta sat(xbar2 / phi)`` (``eta`` in
+  the plant's generalized-force units), ``eta = 0`` leaves it out.
+* A law with no parameter groups (``groups_i`` of zero rows) keeps ``theta`` fixed: the
+  computed-torque law, ``Y theta*`` with the true parameters.
 
 Units follow the reference: angles in rad (or m), velocities per second, ``tau`` in the
 plant's generalized-force units (N m or N), ``lambda`` in the plant's lambda units.
@@ -62,7 +68,8 @@ SPEC_START_G = 7  # first column of block G, -1 if absent
 SPEC_N_POS = 8  # number of position inputs (first rows of ``inputs``)
 SPEC_N_VEL = 9  # number of velocity inputs (the next rows)
 SPEC_MAX_SETS = 10  # largest partition (length of the membership scratch)
-SPEC_SIZE = 11
+SPEC_UNNORMALIZED = 11  # FUZZY only: 0 the fuzzy basis of (2), 1 the unnormalized RBF grid
+SPEC_SIZE = 12
 
 
 # --- fuzzy basis: Lemma 2.1, eq. (2) ---------------------------------------------------------
@@ -152,19 +159,23 @@ def basis(x, sets, out):
 
 
 @kernel()
-def grid_basis(values, inputs, sets, mu, out):
+def grid_basis(values, inputs, sets, mu, out, normalized=True):
     """Normalized basis of the full rule grid over several inputs, eq. (2) (``grid_basis``).
 
     ``values``: the free coordinates (or velocities) ``(kappa,)``; ``inputs`` ``(k, 3)``
     rows ``[index into values, first row of sets, set count]``; ``sets`` the stacked
     partitions; ``mu`` scratch of at least the largest set count. Writes the Kronecker
     product ``basis_1(x_1) (x) ... (x) basis_k(x_k)`` into ``out[:prod counts]`` (products
-    in the reference's order, ``(b_1 b_2) b_3 ...``) and returns its length.
+    in the reference's order, ``(b_1 b_2) b_3 ...``) and returns its length. With
+    ``normalized=False`` the memberships themselves replace the ``basis_j`` (the RBF grid).
     """
     size = 1
     for j in range(inputs.shape[0]):
         first, count = inputs[j, 1], inputs[j, 2]
-        basis(values[inputs[j, 0]], sets[first:first + count], mu)
+        if normalized:
+            basis(values[inputs[j, 0]], sets[first:first + count], mu)
+        else:
+            membership(values[inputs[j, 0]], sets[first:first + count], mu)
         if j == 0:
             for b in range(count):
                 out[b] = mu[b]
@@ -188,15 +199,17 @@ def fuzzy_features(spec, inputs, sets, q1, qd1, mu, y_m, y_v, y_c):
     grid, ``R_c``) of the partitioned approximator (``PartitionedFuzzyApproximator.basis``).
 
     ``q1``, ``qd1`` ``(kappa,)``; ``y_v`` receives the velocity grid (``R_c / R_m``). Without
-    velocity sets ``y_c`` is a copy of ``y_m``.
+    velocity sets ``y_c`` is a copy of ``y_m``. Unnormalized grids with
+    ``spec[SPEC_UNNORMALIZED]`` (``PartitionedRBFApproximator.basis``).
     """
     n_pos, n_vel = spec[SPEC_N_POS], spec[SPEC_N_VEL]
-    rules_m = grid_basis(q1, inputs[:n_pos], sets, mu, y_m)
+    normalized = spec[SPEC_UNNORMALIZED] == 0
+    rules_m = grid_basis(q1, inputs[:n_pos], sets, mu, y_m, normalized)
     if n_vel == 0:
         for r in range(rules_m):
             y_c[r] = y_m[r]
         return
-    rules_v = grid_basis(qd1, inputs[n_pos:n_pos + n_vel], sets, mu, y_v)
+    rules_v = grid_basis(qd1, inputs[n_pos:n_pos + n_vel], sets, mu, y_v, normalized)
     for r in range(rules_m):
         for s in range(rules_v):
             y_c[r * rules_v + s] = y_m[r] * y_v[s]
@@ -509,7 +522,15 @@ def tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar
 @kernel()
 def step_work_size(spec, kappa, n):
     """Length of the ``work`` array :func:`holonomic_step` / :func:`nonholonomic_step` need."""
-    return 6 * kappa + 2 * n + 2 * spec[SPEC_N_PARAMS] + feature_size(spec)
+    return 7 * kappa + 2 * n + 2 * spec[SPEC_N_PARAMS] + feature_size(spec)
+
+
+@kernel()
+def switching(xbar2, eta, phi, out):
+    """``out = eta sat(xbar2 / phi)``, ``sat`` the clip to ``[-1, 1]`` per component: the
+    sliding-mode term with a boundary layer of half-width ``phi`` (rad/s), ``(kappa,)``."""
+    for k in range(xbar2.shape[0]):
+        out[k] = eta * min(max(xbar2[k] / phi, -1.0), 1.0)
 
 
 @kernel()
@@ -521,7 +542,8 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
     ``tau = Y1 theta - k0 E xbar2 - J^T lambda_c`` (``Y1 theta`` only with an approximator,
     ``spec[SPEC_KIND] != NONE``), then ``theta`` advances by one Euler step of
     ``Proj[-gamma Y1^T L xbar2]`` ((22), (35), per group (54)-(56)) and ``lambda_c`` follows
-    :func:`force_command`.
+    :func:`force_command`. With ``law[5] = eta > 0`` the sliding-mode term
+    ``- eta E sat(xbar2 / law[6])`` joins (:func:`switching`).
 
     Observation: ``q``, ``qd`` ``(n,)``; ``lam``, ``lam_d`` ``(m,)``; ``q_ref``, ``qd_ref``,
     ``qdd_ref`` ``(kappa,)``; ``J`` ``(m, n)``; ``L`` ``(n, kappa)`` (unused without an
@@ -531,7 +553,7 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
     ``force_last`` (previous ``lambda_c``), ``lam_c``. ``work`` of
     :func:`step_work_size`; ``tau`` ``(n,)`` receives the torque.
     """
-    p, k0, dt, k_lambda, gain = law[0], law[1], law[2], law[3], law[4]
+    p, k0, dt, k_lambda, gain, eta = law[0], law[1], law[2], law[3], law[4], law[5]
     kappa = free.shape[0]
     n = tau.shape[0]
     m = lam_c.shape[0]
@@ -549,6 +571,8 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
     o += kappa
     zeta2 = work[o:o + kappa]
     o += kappa
+    sw = work[o:o + kappa]
+    o += kappa
     v = work[o:o + n]
     o += n
     y_theta = work[o:o + n]
@@ -560,6 +584,8 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
     feat = work[o:]
     tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2)
     force_command(lam, lam_d, k_lambda, gain, literal, force_last, lam_c)
+    if eta > 0.0:
+        switching(xbar2, eta, law[6], sw)
     for j in range(n):
         ex = 0.0
         for k in range(kappa):
@@ -567,7 +593,13 @@ def holonomic_step(q, qd, lam, q_ref, qd_ref, qdd_ref, lam_d, J, L,
         jl = 0.0
         for r in range(m):
             jl += J[r, j] * lam_c[r]
-        tau[j] = -k0 * ex - jl
+        if eta > 0.0:
+            es = 0.0
+            for k in range(kappa):
+                es += E[j, k] * sw[k]
+            tau[j] = -k0 * ex - es - jl
+        else:
+            tau[j] = -k0 * ex - jl
     if spec[SPEC_KIND] != NONE:
         for j in range(n):
             s = 0.0
@@ -587,10 +619,11 @@ def nonholonomic_step(q, qd, q_ref, qd_ref, qdd_ref, free, law, RtB_inv, spec, i
 
     ``tau = (R^T B)^{-1} (Y2 theta - k0 xbar2)`` (``Y2 theta`` only with an approximator),
     then ``theta`` advances by one Euler step of ``Proj[-gamma Y2^T xbar2]`` (47).
-    ``RtB_inv`` ``(kappa, kappa)``; ``tau`` ``(kappa,)``; the other arguments as in
-    :func:`holonomic_step` (``law[3:]`` unused).
+    With ``law[5] = eta > 0`` the sliding-mode term joins: ``u = -k0 xbar2 - eta sat(xbar2 /
+    law[6])`` (:func:`switching`). ``RtB_inv`` ``(kappa, kappa)``; ``tau`` ``(kappa,)``; the
+    other arguments as in :func:`holonomic_step` (``law[3:5]`` unused).
     """
-    p, k0, dt = law[0], law[1], law[2]
+    p, k0, dt, eta = law[0], law[1], law[2], law[5]
     kappa = free.shape[0]
     n_params = spec[SPEC_N_PARAMS]
     o = 0
@@ -606,6 +639,8 @@ def nonholonomic_step(q, qd, q_ref, qd_ref, qdd_ref, free, law, RtB_inv, spec, i
     o += kappa
     zeta2 = work[o:o + kappa]
     o += kappa
+    sw = work[o:o + kappa]
+    o += kappa
     u = work[o:o + kappa]
     o += kappa
     y_theta = work[o:o + kappa]
@@ -616,8 +651,13 @@ def nonholonomic_step(q, qd, q_ref, qd_ref, qdd_ref, free, law, RtB_inv, spec, i
     o += n_params
     feat = work[o:]
     tracking_errors(q, qd, q_ref, qd_ref, qdd_ref, free, p, q1, qd1, xbar1, xbar2, zeta1, zeta2)
-    for k in range(kappa):
-        u[k] = -k0 * xbar2[k]
+    if eta > 0.0:
+        switching(xbar2, eta, law[6], sw)
+        for k in range(kappa):
+            u[k] = -k0 * xbar2[k] - sw[k]
+    else:
+        for k in range(kappa):
+            u[k] = -k0 * xbar2[k]
     if spec[SPEC_KIND] != NONE:
         approximate(spec, inputs, coef, q1, qd1, zeta1, zeta2, theta, xbar2, feat, y_theta, grad)
         for k in range(kappa):

@@ -15,6 +15,14 @@ MuJoCo objects.
 * :class:`NonholonomicController`: Corollary 4.1, eqs. (47)-(48),
   ``tau = (R^T B)^{-1} (Y2 theta2 - k0 xbar2)``, ``thetadot = Proj[-gamma Y2^T xbar2]``.
 
+Two options configure the field's standard baselines on the same classes
+(:mod:`afc_mj.control.build`): ``theta_init``, the weights :meth:`reset` restores (with an
+approximator that lists no parameter groups nothing adapts, so ``Y theta_init`` is a fixed
+model: the computed-torque law), and ``sliding``, a switching term
+``- eta E sat(xbar2 / phi)`` (``- eta sat(xbar2 / phi)`` inside ``(R^T B)^{-1}`` for the
+rolling law), ``sat`` the clip to ``[-1, 1]`` per component: the sliding-mode law with a
+boundary layer (Slotine & Li 1991, ch. 7).
+
 Errors, as in (16): ``xbar1 = q1 - q1_d``, ``xbar2 = qd1 - qd1_d + p xbar1``, and the known
 signals of Sec. V, ``zeta1 = qdd1_d - p (qd1 - qd1_d)``, ``zeta2 = qd1_d - p xbar1``.
 """
@@ -26,7 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..protocols import DiagnosticField, Observation
-from ..specs.controller import Gains
+from ..specs.controller import Gains, SlidingSpec
 from .approximator import Approximator
 from .force import ForceFeedback
 from .projection import euler_step
@@ -36,7 +44,8 @@ class _AdaptiveTracking:
     """Shared state, error signals and diagnostics of both laws."""
 
     def __init__(self, *, free: Sequence[int], gains: Gains, approximator: Approximator | None,
-                 dt: float):
+                 dt: float, theta_init: np.ndarray | None = None,
+                 sliding: SlidingSpec | None = None):
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"control period dt must be > 0, got {dt}")
         if not (np.isfinite(gains.p) and gains.p > 0 and np.isfinite(gains.k0) and gains.k0 >= 0):
@@ -45,7 +54,13 @@ class _AdaptiveTracking:
         self.gains, self.approximator, self.dt = gains, approximator, dt
         self.groups = approximator.groups if approximator is not None else ()
         n_params = approximator.n_params if approximator is not None else 0
-        self.theta = np.zeros(n_params)
+        self.theta_init = np.zeros(n_params) if theta_init is None else np.array(theta_init, dtype=float)
+        if self.theta_init.shape != (n_params,):
+            raise ValueError(f"theta_init must have shape {(n_params,)}, got {self.theta_init.shape}")
+        self.theta = self.theta_init.copy()
+        if sliding is not None and not (sliding.eta > 0 and sliding.phi > 0):
+            raise ValueError(f"need eta > 0 and phi > 0, got eta = {sliding.eta}, phi = {sliding.phi}")
+        self.sliding = sliding
         self.projection_active = np.zeros(len(self.groups), dtype=bool)
         self.xbar1 = np.zeros(len(self.free))
         self.xbar2 = np.zeros(len(self.free))
@@ -61,9 +76,10 @@ class _AdaptiveTracking:
         return int(getattr(self.approximator, "rule_count", 0))
 
     def reset(self, theta0: np.ndarray | None = None) -> None:
-        """Restore the initial state; ``theta0`` defaults to zero (Sec. VI: ``theta(0) = 0``)."""
+        """Restore the initial state; ``theta0`` defaults to ``theta_init``, zero unless given
+        (Sec. VI: ``theta(0) = 0``)."""
         if theta0 is None:
-            self.theta = np.zeros_like(self.theta)
+            self.theta = self.theta_init.copy()
         else:
             theta0 = np.asarray(theta0, dtype=float)
             if theta0.shape != self.theta.shape:
@@ -93,6 +109,10 @@ class _AdaptiveTracking:
         self.xbar1, self.xbar2 = xbar1, xbar2
         return q1, qd1, xbar2, zeta1, zeta2
 
+    def _switching(self, xbar2: np.ndarray) -> np.ndarray:
+        """``eta sat(xbar2 / phi)``, shape ``(kappa,)`` (only with ``sliding``)."""
+        return self.sliding.eta * np.clip(xbar2 / self.sliding.phi, -1.0, 1.0)
+
     def _adapt(self, Y: np.ndarray, v: np.ndarray) -> None:
         """Euler step of ``thetadot = Proj[-gamma Y^T v]`` per group."""
         grad = Y.T @ v
@@ -120,6 +140,10 @@ class HolonomicController(_AdaptiveTracking):
         ``Y1`` and its parameter groups, or ``None`` for the robust part alone (Case 4).
     dt:
         Control period (s) used to integrate the update law.
+    theta_init:
+        Weights at reset, shape ``(n_params,)``; zero by default.
+    sliding:
+        ``eta``, ``phi`` of the switching term ``- eta E sat(xbar2 / phi)``, or ``None``.
 
     ``tau`` is the generalized force of (23) on ``q``; the holonomic plant applies ``B^-1``
     (the identity for the bundled arms, whose motors have unit gear).
@@ -130,8 +154,10 @@ class HolonomicController(_AdaptiveTracking):
     """
 
     def __init__(self, *, free: Sequence[int], gains: Gains, force: ForceFeedback, n: int,
-                 n_rows: int, approximator: Approximator | None, dt: float):
-        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt)
+                 n_rows: int, approximator: Approximator | None, dt: float,
+                 theta_init: np.ndarray | None = None, sliding: SlidingSpec | None = None):
+        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt,
+                         theta_init=theta_init, sliding=sliding)
         kappa = len(self.free)
         if n_rows + kappa != n:
             raise ValueError(f"inconsistent sizes: {n} coordinates, {n_rows} constraint rows, "
@@ -157,7 +183,11 @@ class HolonomicController(_AdaptiveTracking):
         """Torque ``tau`` of (23), shape ``(n,)``; then advances ``theta`` by one period."""
         q1, qd1, xbar2, zeta1, zeta2 = self._errors(obs)
         self.lambda_c = self.force.command(obs.lam, obs.lambda_d)
-        tau = -self.gains.k0 * (self.E @ xbar2) - obs.J.T @ self.lambda_c
+        if self.sliding is None:
+            tau = -self.gains.k0 * (self.E @ xbar2) - obs.J.T @ self.lambda_c
+        else:
+            tau = (-self.gains.k0 * (self.E @ xbar2) - self.E @ self._switching(xbar2)
+                   - obs.J.T @ self.lambda_c)
         if self.approximator is not None:
             Y = self.approximator.regressor(q1, qd1, zeta1, zeta2)
             tau += Y @ self.theta
@@ -176,11 +206,16 @@ class NonholonomicController(_AdaptiveTracking):
         ``(R^T B)^{-1}``, shape ``(kappa, kappa)`` (Example 2: identity).
     approximator:
         ``Y2`` (outputs ``kappa``) and its groups, or ``None`` for the PD part alone.
+    theta_init, sliding:
+        As for :class:`HolonomicController`; the switching term is ``- eta sat(xbar2 / phi)``
+        in ``u``, before ``(R^T B)^{-1}``.
     """
 
     def __init__(self, *, free: Sequence[int], gains: Gains, approximator: Approximator | None,
-                 dt: float, RtB_inv: np.ndarray | None = None):
-        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt)
+                 dt: float, RtB_inv: np.ndarray | None = None,
+                 theta_init: np.ndarray | None = None, sliding: SlidingSpec | None = None):
+        super().__init__(free=free, gains=gains, approximator=approximator, dt=dt,
+                         theta_init=theta_init, sliding=sliding)
         kappa = len(self.free)
         self.RtB_inv = np.eye(kappa) if RtB_inv is None else np.asarray(RtB_inv, dtype=float)
         if self.RtB_inv.shape != (kappa, kappa):
@@ -190,6 +225,8 @@ class NonholonomicController(_AdaptiveTracking):
         """Torque ``tau`` of (48), shape ``(kappa,)``; then advances ``theta`` by one period."""
         q1, qd1, xbar2, zeta1, zeta2 = self._errors(obs)
         u = -self.gains.k0 * xbar2
+        if self.sliding is not None:
+            u = u - self._switching(xbar2)
         if self.approximator is not None:
             Y = self.approximator.regressor(q1, qd1, zeta1, zeta2)
             u = u + Y @ self.theta

@@ -1,7 +1,8 @@
 """Classical regressors ``F = Y theta`` of the regressor-adaptive baselines (Remark 3.5).
 
 Each takes the plant's measured constants (never Example 1's nominal numbers) and lists one
-parameter group. Built by name from ``PlantSpec.regressor`` (:mod:`afc_mj.control.build`).
+parameter group, or none with ``projection=None``: fixed parameters, nothing adapts (the
+computed-torque law). Built by name from ``PlantSpec.regressor`` (:mod:`afc_mj.control.build`).
 """
 
 from __future__ import annotations
@@ -10,6 +11,10 @@ import numpy as np
 
 from .approximator import ParameterGroup
 from .projection import Projection
+
+
+def _groups(name: str, n: int, gamma: float, projection: Projection | None):
+    return () if projection is None else (ParameterGroup(name, slice(0, n), gamma, projection),)
 
 
 class ArmRegressor:
@@ -29,10 +34,10 @@ class ArmRegressor:
     """
 
     def __init__(self, *, l1: float, l2: float, q2_star: float, g: float, gamma: float,
-                 projection: Projection):
+                 projection: Projection | None):
         self.l1, self.l2, self.q2s, self.g = l1, l2, q2_star, g
         self.n_params = 2
-        self.groups = (ParameterGroup("masses", slice(0, 2), gamma, projection),)
+        self.groups = _groups("masses", 2, gamma, projection)
 
     def regressor(
         self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray
@@ -54,9 +59,9 @@ class DiagonalInertiaRegressor:
     ``Y = diag(zeta1)`` and ``Theta = [m + I_theta, I_phi]``. Shape ``(kappa, kappa)``.
     """
 
-    def __init__(self, *, n_free: int, gamma: float, projection: Projection):
+    def __init__(self, *, n_free: int, gamma: float, projection: Projection | None):
         self.n_params = n_free
-        self.groups = (ParameterGroup("inertia", slice(0, n_free), gamma, projection),)
+        self.groups = _groups("inertia", n_free, gamma, projection)
 
     def regressor(
         self, q1: np.ndarray, qd1: np.ndarray, zeta1: np.ndarray, zeta2: np.ndarray

@@ -2,15 +2,16 @@
 (what to track and what disturbs), :class:`ControllerSpec` (the law and its settings), and
 their TOML loaders."""
 
-from .controller import LAWS, AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
+from .controller import (LAWS, TUNABLE, AdaptationSpec, ControllerSpec, Gains, PartitionSpec,
+                         SetsSpec, SlidingSpec, with_field)
 from .errors import SpecError
 from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
 from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
 from .toml import SpecFile, load_controller, load_file, load_plant, load_task
 
 __all__ = [
-    "LAWS", "AdaptationSpec", "ControllerSpec", "DisturbanceSpec", "Gains", "HolonomicConstraint",
+    "LAWS", "TUNABLE", "AdaptationSpec", "ControllerSpec", "DisturbanceSpec", "Gains", "HolonomicConstraint",
     "InitialState", "NoiseSpec", "PartitionSpec", "PlantSpec", "ReferenceSpec", "RollingConstraint",
-    "SetsSpec", "SpecError", "SpecFile", "SurfaceSpec", "TaskSpec", "load_controller",
-    "load_file", "load_plant", "load_task",
+    "SetsSpec", "SlidingSpec", "SpecError", "SpecFile", "SurfaceSpec", "TaskSpec", "load_controller",
+    "load_file", "load_plant", "load_task", "with_field",
 ]

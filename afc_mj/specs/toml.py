@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..control.fuzzy import Membership
-from .controller import AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec
+from .controller import LAWS, AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec, SlidingSpec
 from .errors import SpecError, spec_error
 from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
 from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
@@ -221,7 +221,7 @@ def parse_task(doc: _Table, default_name: str) -> TaskSpec:
 
 # ----------------------------------------------------------------------------- controller
 
-_CONTROLLER = {"name", "law", "force_mode", "gains", "adaptation", "partition"}
+_CONTROLLER = {"name", "law", "force_mode", "gains", "adaptation", "partition", "sliding"}
 _BOUND_GROUPS = {"ML", "CL", "GL", "MR", "CR", "GR", "Theta", "masses", "inertia"}
 
 
@@ -274,9 +274,12 @@ def parse_controller(doc: _Table, default_law: str | None = None) -> ControllerS
         partition = PartitionSpec(sides["position"], sides["velocity"],
                                   p.integer("default_position_count", 5),
                                   p.integer("default_velocity_count", 3))
-    law = t.string("law", default_law, required=default_law is None,
-                   choices=("fuzzy", "pd", "regressor"))
+    sl = t.table("sliding", {"eta", "phi"})
+    sliding = SlidingSpec() if sl is None else SlidingSpec(sl.number("eta", SlidingSpec.eta),
+                                                           sl.number("phi", SlidingSpec.phi))
+    law = t.string("law", default_law, required=default_law is None, choices=LAWS)
     return ControllerSpec(law=law, gains=gains, adaptation=adaptation, partition=partition,
+                          sliding=sliding,
                           force_mode=t.string("force_mode", "implicit",
                                               choices=("implicit", "literal")),
                           name=t.string("name", ""), source=t.source)
