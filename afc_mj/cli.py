@@ -7,6 +7,7 @@
     afc-mj render RECORDING.npz [--out run.mp4] [--fps 30] [--camera NAME]
     afc-mj study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS]
     afc-mj evaluate CONTROLLER --suite v1 --out DIR [--jobs N] [--quick]
+    afc-mj compare A/scorecard.json B/scorecard.json [--law LAW | --law-a LAW --law-b LAW]
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ from .run.runs import WorkerDied, stderr_report
 from .specs.controller import LAWS
 from .specs.errors import SpecError
 from .study import add_study_parser, study_command
+from .suite.compare import add_compare_parser, compare_command
 from .suite.evaluate import add_evaluate_parser, evaluate_command
+from .suite.tune import add_tune_parser, tune_command
 
 
 class _Parser(argparse.ArgumentParser):
@@ -48,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_render_parser(sub)
     add_study_parser(sub)
     add_evaluate_parser(sub)
+    add_tune_parser(sub)
+    add_compare_parser(sub)
     run = sub.add_parser("run", help="run an experiment headless into a folder")
     run.add_argument("name", nargs="?", help="experiment name (see `afc-mj list`), or 'paper'")
     run.add_argument("--plant", help="a plant: a bundled plant's name or a .toml path")
@@ -130,6 +135,10 @@ def main(argv: list[str] | None = None) -> int:
         return study_command(args, argv)
     if args.command == "evaluate":
         return evaluate_command(args)
+    if args.command == "tune":
+        return tune_command(args)
+    if args.command == "compare":
+        return compare_command(args)
     if (args.name is None) == (args.plant is None):
         parser.error("give either an experiment NAME or --plant PLANT")
     if args.plant is None and (args.task is not None or args.controller is not None):

@@ -201,15 +201,18 @@ def _doc():
         cells.append({"id": f"p/c{k}", "plant": "p", "condition": "model_error", "kind": "holonomic",
                       "params": {"draws": 2}, "metrics": list(hol.metrics), "duration": 3.0,
                       "window": 1.0, "draws": 2, "specs_hash": "0" * 16, "results": entries})
+        sc.add_intervals(cells[-1], "pd", "tracking")
     return {"schema": sc.SCHEMA_ID,
             "suite": {"name": "s", "version": "s-0123456789", "base_version": "s-0123456789",
                       "file": "s.toml", "quick": False, "selected": False, "alpha": 0.9,
-                      "reference": "pd", "baselines": laws, "cells": len(cells)},
+                      "reference": "pd", "baselines": laws, "cells": len(cells),
+                      "engine": "mujoco-4.1", "score": "tracking"},
             "controller": {"label": "fuzzy", "spec": "fuzzy", "builtin": True}, "laws": laws,
             "environment": {k: "x" for k in ("afc_mj_version", "mujoco_version", "numpy_version",
                                              "python", "machine", "created")},
-            "score": {"formula": sc.SCORE_FORMULA, "overall": sc.OVERALL_FORMULA, "reference": "pd"},
-            "metrics": sc.METRIC_DOCS, "cells": cells, "summary": sc.summary(cells, laws)}
+            "score": {"mode": "tracking", "formula": sc.SCORE_FORMULA, "overall": sc.OVERALL_FORMULA,
+                      "reference": "pd", "interval": sc.INTERVAL_TEXT},
+            "metrics": sc.METRIC_DOCS, "cells": cells, "summary": sc.summary(cells, laws, "pd")}
 
 
 def test_the_document_validates_and_the_markdown_says_n_a_fail_and_ref_failed():
@@ -217,7 +220,8 @@ def test_the_document_validates_and_the_markdown_says_n_a_fail_and_ref_failed():
     assert sc.validate(doc) == []
     assert doc["cells"][0]["results"]["fuzzy"]["score"] == pytest.approx((0.3 + 1 / 3) / 2 / 1.0)
     md = sc.markdown(doc)
-    assert "| p/c0 | 0.317 | 1 | n/a |" in md
+    # the interval over the 2 draws' 4 resamples: 0.3 / 1.2, (0.3 + 1/3) / 2, 1/3 / 0.8
+    assert "| p/c0 | 0.317 [0.25, 0.417] | 1 [1, 1] | n/a |" in md
     assert "| p/c1 | ok (ref. failed) | fail 50% | fail 50% |" in md
 
 

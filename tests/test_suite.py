@@ -231,7 +231,7 @@ def test_the_example_factory_loads_by_path_and_is_scored(tmp_path):
 
 
 @pytest.mark.parametrize("controller, match", [
-    ("lqr", r"^afc-mj: error: lqr: CONTROLLER: expected a built-in law \(fuzzy, pd, regressor\)"),
+    ("lqr", r"^afc-mj: error: lqr: CONTROLLER: expected a built-in law \(fuzzy, pd, regressor[,)]"),
     ("nowhere.py:Law", r"^afc-mj: error: nowhere.py: CONTROLLER: file not found$"),
     ("afc_mj_no_such_module:Law", r"CONTROLLER: cannot import it: ModuleNotFoundError"),
     ("json:NoSuchThing", r"^afc-mj: error: json: CONTROLLER: has no attribute 'NoSuchThing'$"),
@@ -248,7 +248,7 @@ def test_bad_controllers_give_one_line_errors(tmp_path, capsys, controller, matc
 def test_bad_suites_and_cells_give_one_line_errors(tmp_path, capsys):
     assert ev.evaluate_command(_args(tmp_path, suite="v9")) == 2
     assert capsys.readouterr().err == ("afc-mj: error: v9: --suite: no bundled suite of that name "
-                                       "(known: v1; or give a .toml path)\n")
+                                       "(known: v1, v2; or give a .toml path)\n")
     assert ev.evaluate_command(_args(tmp_path, cells="nothing/*")) == 2
     assert capsys.readouterr().err.startswith("afc-mj: error: nothing/*: --cells: matches no cell")
     bad = tmp_path / "file"

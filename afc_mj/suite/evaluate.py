@@ -58,7 +58,8 @@ from ..specs.plant import PlantSpec, check_timestep
 from ..specs.task import NoiseSpec, SurfaceSpec, TaskSpec, check_against_plant
 from ..tasks import Task
 from . import scorecard
-from .spec import LAWS, Cell, Suite, load_suite, select, suites_folder
+from .spec import LAWS, Cell, Suite, engine_version, load_suite, select, suites_folder
+from .tuned import apply_factors, read_tuned
 
 try:  # afc_mj/run/fast.py: the built-in compiled laws in one fused kernel (same recordings)
     from ..run.fast import fast_run as _fast_run
@@ -82,12 +83,15 @@ def _one_line(err: BaseException) -> str:
 @dataclass(frozen=True)
 class ControllerRef:
     """CONTROLLER as given (``text``), its label in the scorecard, and what workers load:
-    ``target`` is the law's name, ``<absolute path>.py:Name`` or ``module:Name``."""
+    ``target`` is the law's name, ``<absolute path>.py:Name`` or ``module:Name``. A tuned law
+    (a ``tuned.toml``, :mod:`afc_mj.suite.tuned`) is the built-in law ``target`` labelled
+    ``<law>_tuned``, with ``factors`` ((field path, factor), ...) applied to every plant's spec."""
 
     text: str
     label: str
     target: str
     builtin: bool
+    factors: tuple[tuple[str, float], ...] = ()
 
 
 _FACTORIES: dict[str, Callable] = {}
@@ -143,6 +147,9 @@ def parse_controller(text: str) -> ControllerRef:
     """Check CONTROLLER and import a factory once here (one-line :class:`SpecError` if bad)."""
     if text in LAWS:
         return ControllerRef(text, text, text, True)
+    if text.endswith(".toml"):  # afc-mj tune's DIR/tuned.toml
+        tuned = read_tuned(text)
+        return ControllerRef(text, tuned.label, tuned.law, True, tuned.factors)
     mod, sep, name = text.rpartition(":")
     if not sep or not mod or not name.isidentifier():
         raise SpecError(f"{text}: CONTROLLER: expected a built-in law ({', '.join(LAWS)}), path.py:Name "
@@ -189,8 +196,9 @@ def base_specs(plant_file: str) -> tuple[PlantSpec, TaskSpec, ControllerSpec]:
     return plant, task, controllers[0]
 
 
-def cell_task(cell: Cell, task: TaskSpec) -> TaskSpec:
-    """The plant's task changed by the cell's condition (:mod:`afc_mj.suite.spec`)."""
+def cell_task(cell: Cell, task: TaskSpec, draw: int = 0) -> TaskSpec:
+    """The plant's task changed by the cell's condition (:mod:`afc_mj.suite.spec`); a
+    ``sensor_noise`` cell's draw ``k`` has the noise seed ``seed + k``."""
     t = replace(task, duration=cell.duration, window=cell.window)
     p, cond = cell.params, cell.condition
     if cond == "perturbed_surface":
@@ -200,7 +208,7 @@ def cell_task(cell: Cell, task: TaskSpec) -> TaskSpec:
         t = replace(t, disturbance=replace(d, high=tuple(p["scale"] * x for x in d.high),
                                            low=tuple(p["scale"] * x for x in d.low)))
     elif cond == "sensor_noise":
-        t = replace(t, noise=NoiseSpec(p["q"], p["qd"], p["lam"], p["seed"]))
+        t = replace(t, noise=NoiseSpec(p["q"], p["qd"], p["lam"], p["seed"] + draw))
     elif cond == "saturation":
         t = replace(t, torque_limit=tuple(p["torque_limit"]))
     elif cond == "contact_force":
@@ -269,14 +277,20 @@ def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, s
             raise SpecError(f"{suite.path}: cell[{k}] ({cell.id}): {text}") from None
         laws = available_laws(plant)
         for label in laws_of(suite, ref):
-            builtin = label in LAWS and (ref.builtin or label != ref.label)
-            if builtin and label not in laws:
-                unavailable[(k, label)] = f"plant {plant.name!r} supplies no {label}"
+            tuned = label == ref.label and bool(ref.factors)
+            law = ref.target if tuned else label
+            builtin = law in LAWS and (ref.builtin or label != ref.label)
+            if builtin and law not in laws:
+                unavailable[(k, label)] = f"plant {plant.name!r} supplies no {law}"
                 continue
-            c = replace(ctrl, law=label, name="") if builtin else replace(ctrl, name="")
+            c = replace(ctrl, law=law, name="") if builtin else replace(ctrl, name="")
+            if tuned:
+                c = apply_factors(c, ref.factors)
             cost = cell.duration * _COST.get(plant.name, 0.5) * (1.0 if builtin else 1.5)
-            for draw, p in enumerate(plants):
-                jobs.append(Job(k, draw, label, None if builtin else ref.target, p, t, c, cost))
+            for draw in range(cell.draws):
+                p = plants[draw] if len(plants) > 1 else plants[0]
+                td = cell_task(cell, task, draw) if draw else t
+                jobs.append(Job(k, draw, label, None if builtin else ref.target, p, td, c, cost))
     return jobs, unavailable
 
 
@@ -331,8 +345,7 @@ def _on_alarm(signum, frame):
 
 def _failure(cause: str, detail: str) -> dict[str, Any]:
     return {"status": "failed", "cause": cause, "t_fault": None, "flags": [], "detail": detail,
-            **{m: None for m in ("rms_err", "max_err", "force_err", "effort", "contact_fraction",
-                                 "max_gap")}}
+            **dict.fromkeys(scorecard.RUN_METRICS)}
 
 
 def run_job(job: Job, timeout: float | None = RUN_TIMEOUT
@@ -536,18 +549,20 @@ def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
                 entries[law] = scorecard.aggregate(cell, None, suite.alpha, na[0]["detail"])
             else:
                 entries[law] = scorecard.aggregate(cell, runs, suite.alpha)
-        scorecard.add_scores(entries, suite.reference)
+        scorecard.add_scores(entries, suite.reference, suite.score)
         cells.append({"id": cell.id, "plant": cell.plant, "condition": cell.condition, "kind": cell.kind,
                       "params": cell.definition()["params"], "metrics": list(cell.metrics),
                       "duration": cell.duration, "window": cell.window, "draws": cell.draws,
                       "specs_hash": specs_hash([j for j in jobs if j.cell == k], ref), "results": entries})
+        scorecard.add_intervals(cells[-1], suite.reference, suite.score)
     elapsed = time.perf_counter() - t0
     doc = {
         "schema": scorecard.SCHEMA_ID,
         "suite": {"name": suite.name, "version": suite.version, "base_version": suite.base_version,
                   "file": suite_file(suite), "quick": suite.quick,
                   "selected": suite.selected, "alpha": suite.alpha,
-                  "reference": suite.reference, "baselines": list(suite.baselines), "cells": len(cells)},
+                  "reference": suite.reference, "baselines": list(suite.baselines), "cells": len(cells),
+                  "engine": engine_version(), "score": suite.score},
         "controller": {"label": ref.label, "spec": ref.text, "builtin": ref.builtin},
         "laws": laws,
         "environment": {"afc_mj_version": __version__, "mujoco_version": mujoco.__version__,
@@ -555,11 +570,14 @@ def evaluate(suite: Suite, ref: ControllerRef, *, workers: int | None = None,
                         "machine": machine(),
                         "created": f"{time.strftime('%Y-%m-%dT%H:%M:%S%z')} ({len(jobs)} runs in "
                                    f"{elapsed:.1f} s wall, {workers or os.cpu_count()} job(s))"},
-        "score": {"formula": scorecard.SCORE_FORMULA, "overall": scorecard.OVERALL_FORMULA,
-                  "reference": suite.reference},
+        "score": {"mode": suite.score,
+                  "formula": (scorecard.SCORE_FORMULA if suite.score == "tracking"
+                              else scorecard.MULTI_FORMULA),
+                  "overall": scorecard.OVERALL_FORMULA, "reference": suite.reference,
+                  "interval": scorecard.INTERVAL_TEXT},
         "metrics": scorecard.METRIC_DOCS,
         "cells": cells,
-        "summary": scorecard.summary(cells, laws),
+        "summary": scorecard.summary(cells, laws, suite.reference, suite.score),
     }
     return doc
 

@@ -27,13 +27,21 @@ The condition then changes the task or the plant:
   one factor drawn uniformly from ``[1 - spread, 1 + spread]`` (``numpy.random.default_rng(seed)``,
   one row of factors per draw, in ``bodies`` order): ``PlantSpec.scale``, unknown to the laws.
 * ``sensor_noise``: Gaussian noise of standard deviations ``q``, ``qd``, ``lam`` on what the
-  controller sees (``TaskSpec.noise``, ``seed``).
+  controller sees (``TaskSpec.noise``, ``seed``); with the optional ``draws`` (default 1), draw
+  ``k`` is the same cell with the noise seed ``seed + k`` (the noise's Monte Carlo draws).
 * ``saturation``: ``torque_limit`` per actuator (``TaskSpec.torque_limit``).
 * ``contact_force``: another desired multiplier ``lambda_d`` (holonomic and unilateral plants).
 
+The ``[suite]`` table's optional ``score`` chooses the combination (:data:`SCORES`):
+``"tracking"`` (the default, suite v1's: the tracking ratio to the reference law) or
+``"multi_axis"`` (suite v2's: the geometric mean of the tracking, force, effort and smoothness
+ratios; :mod:`afc_mj.suite.scorecard`).
+
 The version (:attr:`Suite.version`) is ``<name>-<10 hex digits>``: the SHA-256 of the
 canonical JSON of the suite's settings (with the MuJoCo minor version, :func:`engine_version`)
-and of every cell with its defaults filled in. Changing
+and of every cell with its defaults filled in. A key that v1 does not have (``score``, a
+``sensor_noise`` cell's ``draws``) is hashed only when the file gives it, so v1's version does
+not move with the fields added after it. Changing
 any cell (a value, a metric, the order, a cell more or less) changes it; comments and layout
 do not. ``--quick`` and a cell selection run another set of cells, so they have their own
 version (the full suite's stays in :attr:`Suite.base_version`).
@@ -54,6 +62,7 @@ import mujoco
 import numpy as np
 
 from ..files import is_path
+from ..specs.controller import LAWS
 from ..specs.errors import SpecError
 from ..specs.toml import read_toml
 
@@ -62,10 +71,17 @@ CONDITIONS: dict[str, dict[str, str]] = {
     "perturbed_surface": {"amplitude": "number", "omega": "number"},
     "disturbance": {"scale": "positive"},
     "model_error": {"bodies": "names", "spread": "fraction", "draws": "count", "seed": "seed"},
-    "sensor_noise": {"q": "nonnegative", "qd": "nonnegative", "lam": "nonnegative", "seed": "seed"},
+    "sensor_noise": {"q": "nonnegative", "qd": "nonnegative", "lam": "nonnegative", "seed": "seed",
+                     "draws": "count"},
     "saturation": {"torque_limit": "positives"},
     "contact_force": {"lambda_d": "numbers"},
 }
+# Optional fields of a condition (absent: not in the cell's params, nor in the version).
+OPTIONAL = {("sensor_noise", "draws")}
+# Conditions with Monte Carlo draws (``draws``: model errors, noise seeds).
+DRAWN = ("model_error", "sensor_noise")
+# The ways of combining a cell's metrics into its score (``[suite] score``).
+SCORES = ("tracking", "multi_axis")
 # Which conditions fit which kind of plant.
 CONDITION_KINDS = {
     "perturbed_surface": ("holonomic",),
@@ -77,13 +93,23 @@ METRICS: dict[str, tuple[str, ...]] = {
     "max_err": ("holonomic", "nonholonomic", "unilateral"),
     "force_err": ("holonomic", "unilateral"),
     "effort": ("holonomic", "nonholonomic", "unilateral"),
+    "peak_effort": ("holonomic", "nonholonomic", "unilateral"),
+    "smoothness": ("holonomic", "nonholonomic", "unilateral"),
+    "violation": ("holonomic", "unilateral"),
+    "slip": ("nonholonomic",),
+    "friction_ratio": ("nonholonomic",),
     "failure_rate": ("holonomic", "nonholonomic", "unilateral"),
     "cvar_rms_err": ("holonomic", "nonholonomic", "unilateral"),
     "contact_fraction": ("unilateral",),
     "max_gap": ("unilateral",),
 }
-LAWS = ("fuzzy", "pd", "regressor")
-_SUITE_KEYS = {"name", "description", "duration", "window", "alpha", "reference", "baselines"}
+# The metrics of suite v1: a cell of a suite without ``score`` scores these by default (the
+# later ones are named in ``metrics`` or come with ``score = "multi_axis"``), so v1's version
+# does not move.
+V1_METRICS = ("rms_err", "max_err", "force_err", "effort", "failure_rate", "cvar_rms_err",
+              "contact_fraction", "max_gap")
+DEFAULT_BASELINES = ("fuzzy", "pd", "regressor")  # suite v1's: a suite without ``baselines``
+_SUITE_KEYS = {"name", "description", "duration", "window", "alpha", "reference", "baselines", "score"}
 _QUICK_KEYS = {"duration", "window", "draws"}
 _CELL_KEYS = {"plant", "condition", "name", "metrics", "duration"}
 
@@ -109,7 +135,7 @@ class Cell:
 
     @property
     def draws(self) -> int:
-        return int(self.params["draws"]) if self.condition == "model_error" else 1
+        return int(self.params.get("draws", 1)) if self.condition in DRAWN else 1
 
     def definition(self) -> dict[str, Any]:
         """The canonical definition (what the version hashes)."""
@@ -145,15 +171,24 @@ class Suite:
     selected: bool = False
     base_version: str = ""
     quick_settings: dict[str, Any] = field(default_factory=dict)
+    score_given: str | None = None  # ``[suite] score`` as written (None: absent, "tracking")
+
+    @property
+    def score(self) -> str:
+        """How a cell's metrics combine into its score (:data:`SCORES`)."""
+        return self.score_given or "tracking"
 
     @property
     def version(self) -> str:
         return suite_version(self.name, self.settings(), self.cells)
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "alpha": self.alpha, "reference": self.reference,
-                "baselines": list(self.baselines), "quick": self.quick,
-                "engine": engine_version()}
+        out = {"name": self.name, "alpha": self.alpha, "reference": self.reference,
+               "baselines": list(self.baselines), "quick": self.quick,
+               "engine": engine_version()}
+        if self.score_given is not None:  # absent in v1: its version stays
+            out["score"] = self.score_given
+        return out
 
 
 def _canon(v):
@@ -260,7 +295,8 @@ def plant_kind(plant_file: str) -> str:
     return "unilateral" if is_unilateral(spec) else spec.kind
 
 
-def _cell(src: str, k: int, raw, base_dir: Path, duration: float, window: float) -> Cell:
+def _cell(src: str, k: int, raw, base_dir: Path, duration: float, window: float,
+          default_metrics: tuple[str, ...] = V1_METRICS) -> Cell:
     where = f"cell[{k}]"
     if not isinstance(raw, dict):
         raise _err(src, where, f"must be a table, got {raw!r}")
@@ -284,6 +320,8 @@ def _cell(src: str, k: int, raw, base_dir: Path, duration: float, window: float)
                    f"{plant!r} is {kind}")
     params = {}
     for key, vkind in CONDITIONS[cond].items():
+        if key not in raw and (cond, key) in OPTIONAL:
+            continue
         if key not in raw:
             raise _err(src, f"{where}.{key}", f"is required for condition {cond!r}")
         params[key] = _check_value(src, f"{where}.{key}", vkind, raw[key])
@@ -298,7 +336,7 @@ def _cell(src: str, k: int, raw, base_dir: Path, duration: float, window: float)
             if kind not in METRICS[m]:
                 raise _err(src, f"{where}.metrics", f"{m!r} does not apply to a {kind} plant")
     else:
-        metrics = tuple(m for m, kinds in METRICS.items() if kind in kinds)
+        metrics = tuple(m for m, kinds in METRICS.items() if kind in kinds and m in default_metrics)
     dur = _check_value(src, f"{where}.duration", "positive", raw["duration"]) if "duration" in raw \
         else duration
     plant_label = Path(plant).stem if plant_file != plant else plant
@@ -323,7 +361,10 @@ def load_suite(text: str | Path, *, quick: bool = False) -> Suite:
     reference = s.get("reference", "pd")
     if reference not in LAWS:
         raise _err(src, "suite.reference", f"expected one of {', '.join(LAWS)}, got {reference!r}")
-    baselines = _check_value(src, "suite.baselines", "names", s.get("baselines", list(LAWS)))
+    baselines = _check_value(src, "suite.baselines", "names", s.get("baselines", list(DEFAULT_BASELINES)))
+    score = s.get("score")
+    if score is not None and score not in SCORES:
+        raise _err(src, "suite.score", f"expected one of {', '.join(SCORES)}, got {score!r}")
     for b in baselines:
         if b not in LAWS:
             raise _err(src, "suite.baselines", f"expected built-in laws ({', '.join(LAWS)}), got {b!r}")
@@ -336,7 +377,9 @@ def load_suite(text: str | Path, *, quick: bool = False) -> Suite:
     raw_cells = doc.get("cell", [])
     if not isinstance(raw_cells, list) or not raw_cells:
         raise _err(src, "cell", "the suite has no [[cell]] tables")
-    cells = [_cell(src, k, c, path.parent, duration, window) for k, c in enumerate(raw_cells)]
+    default_metrics = tuple(METRICS) if score == "multi_axis" else V1_METRICS
+    cells = [_cell(src, k, c, path.parent, duration, window, default_metrics)
+             for k, c in enumerate(raw_cells)]
     seen: dict[str, int] = {}
     for k, c in enumerate(cells):
         if c.id in seen:
@@ -345,7 +388,7 @@ def load_suite(text: str | Path, *, quick: bool = False) -> Suite:
         seen[c.id] = k
     suite = Suite(name=name, path=path, description=str(s.get("description", "")), duration=duration,
                   window=window, alpha=alpha, reference=reference, baselines=tuple(baselines),
-                  cells=tuple(cells), quick_settings=quick_settings)
+                  cells=tuple(cells), quick_settings=quick_settings, score_given=score)
     suite = replace(suite, base_version=suite.version)
     return make_quick(suite) if quick else suite
 
@@ -356,7 +399,7 @@ def make_quick(suite: Suite) -> Suite:
     cells = []
     for c in suite.cells:
         params = dict(c.params)
-        if c.condition == "model_error":
+        if c.condition in DRAWN and "draws" in params:
             params["draws"] = min(int(params["draws"]), int(q["draws"]))
         cells.append(replace(c, params=params, duration=q["duration"],
                              window=min(q["window"], q["duration"])))
