@@ -107,8 +107,9 @@ def _rolling_inertia(plant) -> np.ndarray:
 
     ``M`` is MuJoCo's joint-space inertia on ``q`` and ``R`` the plant's rolling basis, both on
     a scratch copy of the plant's data (the plant itself is not touched). For the wheel
-    ``A_R = diag(m + I_theta, I_phi)`` (r = 1; the 1e-9 kg carriages add to the first entry)
-    and its off-diagonal entries are zero, so the regressor ``diag(zeta1) Theta*`` is exact."""
+    ``A_R = diag(m + I_theta, I_phi)`` (r = 1) with zero off-diagonal entries at any heading,
+    so the regressor ``diag(zeta1) Theta*`` is exact but for the 1e-9 kg carriages: they add
+    4e-9 kg m^2 to the first entry at the keyframe, 3.6e-9 at other headings."""
     probe = copy.copy(plant)
     probe.data = d = mujoco.MjData(plant.model)
     if plant.keyframe is not None:
