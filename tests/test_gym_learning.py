@@ -177,7 +177,7 @@ def test_observation_has_no_raw_time_and_wraps_angles():
     np.testing.assert_allclose(vec[lay["phase"]], [1, 0, 0, 1, 1, 0], atol=1e-7)
     # two full turns off the reference read as the same error
     env.plant.data.qpos[env.plant.qadr[env.plant.free[0]]] += 4 * math.pi
-    assert env._wrapped_error(env.plant.observe())[0] == pytest.approx(0.0, abs=1e-12)
+    assert env.features.wrapped_error(env.plant.observe())[0] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_case2_through_the_learning_env_equals_the_run_loop():

@@ -70,12 +70,11 @@ import dataclasses
 import math
 from typing import Any
 
-import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from ..physics.build import build_plant
-from ..protocols import Observation
+from ..protocols import Observation, PlantInfo
 from ..specs.plant import PlantSpec
 from ..specs.task import DisturbanceSpec, InitialState, TaskSpec
 from ..tasks import Task
@@ -109,6 +108,64 @@ def _positive(name: str, v, *, zero: bool = False) -> float:
     return float(v)
 
 
+class Features:
+    """The ``-v1`` observation of an :class:`~afc_mj.protocols.Observation` (the module
+    docstring's table), for the environment and for a learned policy run as a controller
+    (:mod:`afc_mj.envs.policy`): built from the plant's :class:`~afc_mj.protocols.PlantInfo`
+    (hinges are the coordinates in rad) and the task spec (the reference's frequencies and
+    phases, the disturbance's period)."""
+
+    def __init__(self, info: PlantInfo, task_spec: TaskSpec):
+        self.free = np.array(info.free_index, dtype=int)
+        self.hinges = np.array([k for k, u in enumerate(info.coordinate_units) if u == "rad"],
+                               dtype=int)
+        self.free_hinge = np.isin(self.free, self.hinges)
+        ref = task_spec.reference
+        self.omega, self.phase = np.array(ref.omega, float), np.array(ref.phase, float)
+        self.period = float(task_spec.disturbance.period)
+        k, n, h = info.kappa, info.n, len(self.hinges)
+        sizes = {"err": k, "derr": k, "cos": h, "sin": h, "qd": n,
+                 "force_err": info.n_lambda if task_spec.lambda_d else 0, "phase": 2 * k + 2}
+        self.layout: dict[str, slice] = {}
+        start = 0
+        for name, size in sizes.items():
+            self.layout[name] = slice(start, start + size)
+            start += size
+        self.size = start
+
+    def bounds(self) -> np.ndarray:
+        """``high`` of the observation box (``low = -high``): 1 for cos, sin and phases, pi
+        for a hinge's wrapped error, unbounded otherwise."""
+        high = np.full(self.size, np.inf, dtype=np.float32)
+        for part in ("cos", "sin", "phase"):
+            high[self.layout[part]] = 1.0
+        high[self.layout["err"]] = np.where(self.free_hinge, np.float32(math.pi), np.inf)
+        return high
+
+    def wrapped_error(self, obs: Observation) -> np.ndarray:
+        """``q_free - q_ref`` (kappa,), wrapped to (-pi, pi] on hinges."""
+        e = np.asarray(obs.q, dtype=np.float64)[self.free] - obs.q_ref
+        return np.where(self.free_hinge, np.angle(np.exp(1j * e)), e)
+
+    @staticmethod
+    def force_error(obs: Observation) -> np.ndarray | None:
+        """``lambda - lambda_d`` (m,), 0 where lambda is NaN (before the first step); None
+        without ``lambda_d``."""
+        if obs.lambda_d is None:
+            return None
+        return np.nan_to_num(np.asarray(obs.lam, dtype=np.float64)) - obs.lambda_d
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        phase = np.append(self.omega * obs.t + self.phase, 2 * math.pi * obs.t / self.period)
+        q = np.asarray(obs.q, dtype=np.float64)
+        f = self.force_error(obs)
+        parts = [self.wrapped_error(obs), np.asarray(obs.qd)[self.free] - obs.qd_ref,
+                 np.cos(q[self.hinges]), np.sin(q[self.hinges]), obs.qd,
+                 f if f is not None else np.zeros(0), np.cos(phase[:-1]), np.sin(phase[:-1]),
+                 np.cos(phase[-1:]), np.sin(phase[-1:])]
+        return np.concatenate(parts).astype(np.float32)
+
+
 class LearningEnv(ConstrainedEnv):
     """A constrained plant for learning agents (module docstring).
 
@@ -140,25 +197,10 @@ class LearningEnv(ConstrainedEnv):
         self.action_scale = self._scale(action_scale)
         ones = np.ones(len(self.action_scale), dtype=np.float32)
         self.action_space = spaces.Box(-ones, ones, dtype=np.float32)
-        m = self.plant.model
-        self._hinges = np.array([k for k, j in enumerate(plant_spec.joints)
-                                 if int(m.jnt_type[m.joint(j).id]) == mujoco.mjtJoint.mjJNT_HINGE],
-                                dtype=int)
-        info = self.plant.info
-        self._free = np.array(info.free_index, dtype=int)
-        self._free_hinge = np.isin(self._free, self._hinges)
-        k, n, h = info.kappa, info.n, len(self._hinges)
-        sizes = {"err": k, "derr": k, "cos": h, "sin": h, "qd": n,
-                 "force_err": info.n_lambda if lam_d else 0, "phase": 2 * k + 2}
-        self.layout = {}
-        start = 0
-        for name, size in sizes.items():
-            self.layout[name] = slice(start, start + size)
-            start += size
-        high = np.full(start, np.inf, dtype=np.float32)
-        for part in ("cos", "sin", "phase"):
-            high[self.layout[part]] = 1.0
-        high[self.layout["err"]] = np.where(self._free_hinge, np.float32(math.pi), np.inf)
+        self.features = Features(self.plant.info, task_spec)
+        self._free = self.features.free
+        self.layout = self.features.layout
+        high = self.features.bounds()
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
         self._base_plant_spec, self._base_task_spec = plant_spec, task_spec
         self._scale_factors: dict[str, float] = {}
@@ -272,31 +314,12 @@ class LearningEnv(ConstrainedEnv):
         # step() passes a * action_scale, already in the box of the scale
         return np.asarray(action, dtype=np.float64)
 
-    def _wrapped_error(self, obs: Observation) -> np.ndarray:
-        e = np.asarray(obs.q, dtype=np.float64)[self._free] - obs.q_ref
-        return np.where(self._free_hinge, np.angle(np.exp(1j * e)), e)
-
-    def _force_error(self, obs: Observation) -> np.ndarray | None:
-        if obs.lambda_d is None:
-            return None
-        return np.nan_to_num(np.asarray(obs.lam, dtype=np.float64)) - obs.lambda_d
-
     def _vector(self, obs: Observation) -> np.ndarray:
-        ref = self.task_spec.reference
-        t = obs.t
-        phase = np.array([w * t + p for w, p in zip(ref.omega, ref.phase, strict=True)]
-                         + [2 * math.pi * t / self.task_spec.disturbance.period])
-        q = np.asarray(obs.q, dtype=np.float64)
-        f = self._force_error(obs)
-        parts = [self._wrapped_error(obs), np.asarray(obs.qd)[self._free] - obs.qd_ref,
-                 np.cos(q[self._hinges]), np.sin(q[self._hinges]), obs.qd,
-                 f if f is not None else np.zeros(0), np.cos(phase[:-1]), np.sin(phase[:-1]),
-                 np.cos(phase[-1:]), np.sin(phase[-1:])]
-        return np.concatenate(parts).astype(np.float32)
+        return self.features(obs)
 
     def _parts(self, obs: Observation) -> dict[str, float]:
-        e = self._wrapped_error(obs)
-        f = self._force_error(obs)
+        e = self.features.wrapped_error(obs)
+        f = self.features.force_error(obs)
         costs = {"cost_tracking": float(e @ e), "cost_force": float(f @ f) if f is not None else 0.0,
                  "cost_effort": float(np.mean(np.square(self._last_action)))}
         return {**costs,
