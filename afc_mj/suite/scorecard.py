@@ -234,8 +234,8 @@ def aggregate(cell, runs: list[dict[str, Any]] | None, alpha: float, note: str |
               "smoothness": over_done("smoothness", _mean), "violation": over_done("violation", _max),
               "slip": over_done("slip", _max), "friction_ratio": over_done("friction_ratio", _max),
               "cvar_rms_err": cvar([r["rms_err"] for r in done if r["rms_err"] is not None], alpha),
-              "contact_fraction": _mean(r["contact_fraction"] for r in runs),
-              "max_gap": _max(r["max_gap"] for r in runs)}
+              "contact_fraction": _mean(r.get("contact_fraction") for r in runs),
+              "max_gap": _max(r.get("max_gap") for r in runs)}
     for m, v in values.items():
         if m in cell.metrics:
             entry[m] = v
