@@ -152,8 +152,8 @@ def parse_controller(text: str) -> ControllerRef:
         return ControllerRef(text, tuned.label, tuned.law, True, tuned.factors)
     mod, sep, name = text.rpartition(":")
     if not sep or not mod or not name.isidentifier():
-        raise SpecError(f"{text}: CONTROLLER: expected a built-in law ({', '.join(LAWS)}), path.py:Name "
-                        "or module:Name")
+        raise SpecError(f"{text}: CONTROLLER: expected a built-in law ({', '.join(LAWS)}), a tuned.toml, "
+                        "path.py:Name or module:Name")
     if _is_path(mod):
         path = Path(mod).expanduser()
         if not path.is_file():
@@ -592,8 +592,9 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
         description="Run every cell of a suite for CONTROLLER and the built-in fuzzy, pd and "
                     "regressor laws; write DIR/scorecard.{md,csv,json,png} (docs/evaluate.md).")
     p.add_argument("controller", metavar="CONTROLLER",
-                   help=f"a built-in law ({', '.join(LAWS)}) or a factory path.py:Name / module:Name, "
-                        "factory(plant, task_spec, controller_spec) -> Controller")
+                   help=f"a built-in law ({', '.join(LAWS)}), a factory path.py:Name / module:Name, "
+                        "factory(plant, task_spec, controller_spec) -> Controller, or a tuned.toml "
+                        "(afc-mj tune)")
     p.add_argument("--suite", default="v1", help="a bundled suite's name or a .toml file (default: v1)")
     p.add_argument("--out", type=out_path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--jobs", type=positive_int, default=None, metavar="N",

@@ -38,8 +38,7 @@ from ..cli_args import out_path, positive_int
 from ..files import quiet_mujoco, remove_stale_temps, write_text
 from ..specs.controller import LAWS, TUNABLE
 from ..specs.errors import SpecError
-from .evaluate import (MAX_DRAWS, ControllerRef, WorkerDied, base_specs, evaluate, plan,
-                       suite_file)
+from .evaluate import MAX_DRAWS, ControllerRef, WorkerDied, base_specs, evaluate, plan, suite_file
 from .spec import Suite, load_suite, select
 from .tuned import SUFFIX, apply_factors, field_value, toml_text
 
@@ -106,7 +105,8 @@ def _check_out(out: Path) -> None:
 
     check_folder(out)
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if not p.name.startswith(".") and p.name not in OWN_FILES)
+        foreign = sorted(p.name for p in out.iterdir()
+                         if not p.name.startswith(".") and p.name not in OWN_FILES)
         if foreign:
             raise SpecError(f"{out}: --out: the folder holds files afc-mj tune did not write "
                             f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); "
@@ -204,7 +204,7 @@ def write_outputs(out: Path, study, info: dict[str, Any], suite: Suite, space) -
                   **{f"plants.{name}": vals for name, vals in per_plant.items()}}
         header = [f"Tuned gains of {law} on suite {info['suite']} ({info['suite_version']}), by afc-mj tune",
                   "(docs/evaluate.md, 'Tuning'). Evaluate on the suite's held-out seeds:",
-                  f"  afc-mj evaluate {out / 'tuned.toml'} --suite {info['suite_file']} --out DIR",
+                  f"  afc-mj evaluate {out / 'tuned.toml'} {info['evaluate_args']} --out DIR",
                   "Only [tuned] law and [factors] are read back: on every plant a field is the factor times",
                   "the plant's own value; [plants.*] shows the results. best_score: the training suite's."]
         write_text(out / "tuned.toml", toml_text(header, tables))
@@ -220,7 +220,8 @@ def _metrics_md(head: dict, factors, per_plant: dict) -> str:
              "| plant | " + " | ".join(paths) + " |", "|---|" + "---|" * len(paths),
              "| factor | " + " | ".join(f"{f:.4g}" for _, f in factors) + " |"]
     for name, vals in per_plant.items():
-        lines.append(f"| {name} | " + " | ".join(f"{vals[p]:.4g}" if p in vals else "-" for p in paths) + " |")
+        cells = [f"{vals[p]:.4g}" if p in vals else "-" for p in paths]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -293,7 +294,8 @@ def tune_command(args: argparse.Namespace, report=None) -> int:
         try:
             import optuna
         except ImportError:
-            raise SpecError("optuna: not installed; afc-mj tune needs it: pip install 'afc_mj[tune]'") from None
+            raise SpecError("optuna: not installed; afc-mj tune needs it: "
+                            "pip install 'afc_mj[tune]'") from None
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         # every check before the first write
         _check_out(out)
@@ -323,7 +325,9 @@ def tune_command(args: argparse.Namespace, report=None) -> int:
                 "training_version": train.version, "quick": suite.quick,
                 "cells": patterns or ["*"], "draws": args.draws, "seed_offset": SEED_OFFSET,
                 "seed": args.seed, "sampler": f"optuna {optuna.__version__} TPESampler",
-                "fail_score": FAIL_SCORE}
+                "fail_score": FAIL_SCORE,
+                "evaluate_args": " ".join([f"--suite {args.suite}", *(["--quick"] if args.quick else []),
+                                           *([f"--cells {','.join(patterns)}"] if patterns else [])])}
         _run_trials(optuna, study, args, info, suite, train, space, len(jobs), report)
     except KeyboardInterrupt:
         print(f"afc-mj: interrupted by SIGINT; the completed trials are kept in {out / DB}, rerun the "
