@@ -20,7 +20,10 @@ The field's standard controllers, as configurations of the same two law classes:
   ``tau = (R^T B)^{-1} (Y2 theta* - k0 xbar2)`` on rolling plants. With ``F = Y theta*``
   exact, ``L^T`` of the closed loop is ``L^T M L (xbar2' + k0 xbar2) = L^T d``: the error
   obeys ``e'' + (p + k0 / m_L) e' + (p k0 / m_L) e = L^T d / m_L`` with ``m_L = L^T M L``
-  (for ``L^T E = I``). Where the plant has no regressor it is not available.
+  (for ``L^T E = I``). It bounds what knowing the model buys at the same gains, not what any
+  law can do: the disturbance is met by ``k0`` alone, so a high-gain robust law can track
+  closer under a disturbance (``sliding_mode``'s layer gain ``k0 + eta / phi`` is 2270 on
+  the arm, against ``k0 = 20``). Where the plant has no regressor it is not available.
 * ``sliding_mode``: a robust sliding-mode law with a boundary layer (Slotine & Li, *Applied
   Nonlinear Control*, 1991, ch. 7; Slotine, Int. J. Control 42(6), 1985) on the paper's
   sliding variable ``s = xbar2`` (16): ``tau = -k0 E s - eta E sat(s / phi) - J^T lambda_c``,
