@@ -170,6 +170,10 @@ def test_bad_inputs_are_one_line_and_write_nothing(tmp_path, capsys):
         main(["tune", "fuzzy", "--trials", "0", "--out", str(new)])
     assert exc.value.code == 2
     _one_line(capsys, "--trials")
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "fuzzy", "--trials", "1", "--seed", "-1", "--out", str(new)])
+    assert exc.value.code == 2
+    _one_line(capsys, "--seed")
     assert main(["tune", "fuzzy", "--suite", "nosuch", "--trials", "1", "--out", str(new)]) == 2
     _one_line(capsys, "--suite")
     assert main(["tune", "fuzzy", "--quick", "--cells", "zzz/*", "--trials", "1", "--out", str(new)]) == 2

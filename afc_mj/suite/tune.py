@@ -263,7 +263,7 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--trials", type=positive_int, required=True, metavar="N",
                    help="completed trials the study should hold (a rerun continues to N)")
     p.add_argument("--out", type=out_path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="the sampler's seed (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="the sampler's seed, an integer >= 0 (default: 0)")
     p.add_argument("--jobs", type=positive_int, default=None, metavar="J",
                    help="worker processes per trial (default: number of CPUs)")
     p.add_argument("--cells", default=None,
@@ -272,6 +272,16 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"at most K Monte Carlo draws per training cell (default: {DEFAULT_DRAWS})")
     p.add_argument("--quick", action="store_true", help="the suite's tiny version (smoke tests)")
     return p
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
 
 
 class _Terminated(BaseException):
