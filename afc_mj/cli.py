@@ -8,6 +8,7 @@
     afc-mj study STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS]
     afc-mj evaluate CONTROLLER --suite v1 --out DIR [--jobs N] [--quick]
     afc-mj compare A/scorecard.json B/scorecard.json [--law LAW | --law-a LAW --law-b LAW]
+    afc-mj tune LAW --suite v2 --trials N --out DIR [--seed K] [--jobs J] [--cells P] [--draws K]
 """
 
 from __future__ import annotations
