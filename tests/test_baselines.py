@@ -200,7 +200,8 @@ def _mujoco_terms(plant, q, qd):
 def test_arm_regressor_at_true_theta_is_mujocos_model(name):
     """Y(q1, qd1, zeta1, qd1) Theta* = M L zeta1 + (C L qd1 + G) with M, C qd + G from MuJoCo, on
     the circle (q2 = q2*, qd2 = 0). The closed form leaves out the bodies' 1e-9 kg m^2 inertias,
-    2e-9 in M11 and 1e-9 in M21: at |zeta1| <= 10 rad/s^2 that is <= 2e-8 N m, the bound here."""
+    2e-9 in M11 and 1e-9 in M21, so the difference is those times zeta1 (measured: up to 2.0e-8
+    N m at |zeta1| <= 10 rad/s^2), plus rounding of the O(100) N m terms (1e-12 here)."""
     plant = build_plant(bundled_plant(name))
     _, t, (c,) = plant_specs(name, None, "computed_torque")
     ctrl = build_controller(plant, t, c, engine="reference")
@@ -209,14 +210,13 @@ def test_arm_regressor_at_true_theta_is_mujocos_model(name):
     np.testing.assert_array_equal(ctrl.theta, theta)
     reg, q2s = ctrl.approximator, ctrl.approximator.q2s
     rng = np.random.default_rng(16)
-    worst = 0.0
     for _ in range(50):
         q1, qd1, z1 = rng.uniform(-2, 2), rng.uniform(-3, 3), rng.uniform(-10, 10)
         M, bias = _mujoco_terms(plant, [q1, q2s], [qd1, 0.0])
         want = M[:, 0] * z1 + bias  # L = [1, 0]^T
         got = reg.regressor(np.array([q1]), np.array([qd1]), np.array([z1]), np.array([qd1])) @ theta
-        worst = max(worst, np.abs(got - want).max())
-    assert worst <= 2e-8
+        inertia = np.array([2e-9, 1e-9]) * z1  # what MuJoCo's M has and (60) has not
+        np.testing.assert_allclose(want - got, inertia, rtol=0, atol=1e-12)
 
 
 def test_rolling_regressor_at_true_theta_is_mujocos_model():
