@@ -80,7 +80,7 @@ def test_reward_is_bounded_and_the_documented_formula():
             e = math.remainder(obs.q[0] - obs.q_ref[0], 2 * math.pi)
             f = obs.lam[0] - obs.lambda_d[0]
             s_f = max(1.0, 0.1 * abs(obs.lambda_d[0]))
-            want = (math.exp(-(e / 0.1) ** 2) + 0.5 * math.exp(-(f / s_f) ** 2)
+            want = (math.exp(-(e / 0.5) ** 2) + 0.5 * math.exp(-(f / s_f) ** 2)
                     - 0.1 * float(np.mean(a.astype(np.float64) ** 2)))
             assert r == pytest.approx(want, rel=1e-12, abs=1e-15)
             assert info["cost_tracking"] == pytest.approx(e * e, rel=1e-12)

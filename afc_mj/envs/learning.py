@@ -39,7 +39,7 @@ all the time dependence the dynamics has.
 
     r = exp(-(|e| / s_e)^2) + w_f exp(-(|lambda - lambda_d| / s_f)^2) - w_u mean(a^2)
 
-with ``e`` the wrapped error, ``s_e`` = ``tracking_scale`` (default 0.1 rad),
+with ``e`` the wrapped error, ``s_e`` = ``tracking_scale`` (default 0.5 rad),
 ``s_f`` = ``force_scale`` (default 10 % of ``|lambda_d|``, at least 1), ``w_f`` =
 ``force_weight`` (0.5; the term is absent without ``lambda_d``) and ``w_u`` =
 ``effort_weight`` (0.05). ``info`` holds the parts (``reward_tracking``, ``reward_force``,
@@ -92,7 +92,7 @@ ACTION_SCALES: dict[str, tuple[float, ...]] = {
     "three_link_arm": (64.0, 32.0, 16.0),
     "diff_drive": (0.25, 0.125),
 }
-TRACKING_SCALE = 0.1  # rad: s_e; the fuzzy laws' last-period errors are 0.005-0.2 rad
+TRACKING_SCALE = 0.5  # rad: s_e, wide enough that an agent 1 rad off still sees which way is better
 FORCE_WEIGHT = 0.5  # w_f: holding the force is worth half of tracking
 EFFORT_WEIGHT = 0.05  # w_u: full action on every actuator costs 5 % of the best step's pay
 RESET_NOISE_SCALE = 0.1  # rad and rad/s around the task's initial state
