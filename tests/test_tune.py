@@ -232,3 +232,28 @@ def test_without_optuna_one_line_says_how_to_install(tmp_path, capsys, monkeypat
 def test_the_core_commands_do_not_import_optuna():
     code = "import sys, afc_mj.cli, afc_mj.suite.evaluate; sys.exit('optuna' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_sigint_keeps_the_completed_trials_and_a_consistent_folder(tmp_path):
+    import signal
+    import time
+
+    import optuna
+
+    out = tmp_path / "d"
+    cmd = [sys.executable, "-m", "afc_mj", "tune", "fuzzy", "--suite", "v1", "--quick", "--cells", CELL,
+           "--trials", "500", "--out", str(out), "--jobs", "1"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((out / "trials.csv").is_file() and len(_rows(out)) >= 1):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "rerun the same command" in err.strip().splitlines()[-1]
+    study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / tune.DB}")
+    stored = [(t.number, t.state.name) for t in study.trials]
+    assert [(int(r["number"]), r["state"]) for r in _rows(out)] == stored
+    assert sum(s == "COMPLETE" for _, s in stored) >= 1
+    assert read_tuned(out / "tuned.toml").factors
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
