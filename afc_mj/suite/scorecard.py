@@ -872,8 +872,16 @@ def pareto_figure(doc: dict, plant: str, path: Path) -> Path:
         yerr = [[y - p["tracking_ci"][0]], [p["tracking_ci"][1] - y]] if p["tracking_ci"] else None
         ax.errorbar([x], [y], xerr=xerr, yerr=yerr, fmt=markers[j % len(markers)],
                     color=colors[j % len(colors)], ms=7, capsize=3, label=f"{law} ({p['cells']} cells)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
+
+    for axis, key in ((ax.xaxis, "effort"), (ax.yaxis, "tracking")):
+        vals = [1.0] + [v for p in pts.values() for v in (p[key], *(p[f"{key}_ci"] or ()))]
+        (ax.set_xscale if key == "effort" else ax.set_yscale)("log")
+        # at least 0.5x to 2x around the reference, so that labelled ticks (1, 2, 5 x 10^k) show
+        (ax.set_xlim if key == "effort" else ax.set_ylim)(min(vals) / 2.2, max(vals) * 2.2)
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        axis.set_minor_locator(NullLocator())
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
     ax.axvline(1.0, color="k", lw=0.6, ls=":")
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ref = doc["suite"]["reference"]
