@@ -815,7 +815,9 @@ def figure(doc: dict, path: Path) -> Path:
     ax.axvline(1.0, color="k", lw=0.8, ls="--")
     ax.set_yticks(np.arange(n), [c["id"] for c in cells], fontsize=8)
     ax.set_ylim(n - 0.5, -0.5)
-    ax.set_xlabel(f"score = rms_err / rms_err({doc['score']['reference']}), lower is better\n"
+    what = ("rms_err / rms_err({ref})" if doc["score"]["mode"] == "tracking" else
+            "geometric mean of the axis ratios to {ref}").format(ref=doc["score"]["reference"])
+    ax.set_xlabel(f"score = {what}, lower is better\n"
                   "x: a draw failed;  o: completed where the reference failed;  no bar: n/a",
                   fontsize=8)
     ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=len(laws), fontsize=8, frameon=False)
