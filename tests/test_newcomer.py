@@ -69,9 +69,10 @@ TABLES = [
     (T.SurfaceSpec, "task.surface", set(), {}),
     (T.InitialState, "task.initial", set(), {}),
     (T.NoiseSpec, "task.noise", set(), {}),
-    (C.ControllerSpec, "controller", {"gains", "adaptation", "partition", "source"}, {}),
+    (C.ControllerSpec, "controller", {"gains", "adaptation", "partition", "sliding", "source"}, {}),
     (C.Gains, "controller.gains", set(), {}),
     (C.AdaptationSpec, "controller.adaptation", set(), {}),
+    (C.SlidingSpec, "controller.sliding", set(), {}),
     (C.PartitionSpec, "controller.partition", {"position", "velocity"}, {}),
     (C.SetsSpec, "controller.partition", set(), {"memberships": "sets"}),
 ]
