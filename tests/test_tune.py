@@ -257,3 +257,20 @@ def test_sigint_keeps_the_completed_trials_and_a_consistent_folder(tmp_path):
     assert sum(s == "COMPLETE" for _, s in stored) >= 1
     assert read_tuned(out / "tuned.toml").factors
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def _entry(available=True, failure_rate=0.0):
+    return {"available": available, "failure_rate": failure_rate}
+
+
+def test_a_failed_cell_counts_as_the_penalty_where_the_reference_completed():
+    cells = [{"results": {"x_tuned": _entry(), "pd": _entry()}},
+             {"results": {"x_tuned": _entry(failure_rate=0.5), "pd": _entry()}},          # penalized
+             {"results": {"x_tuned": _entry(failure_rate=1.0), "pd": _entry(failure_rate=1.0)}},  # no one
+             {"results": {"x_tuned": _entry(available=False), "pd": _entry()}}]           # n/a
+    doc = {"cells": cells, "summary": {"x_tuned": {"overall_score": 0.25, "cells_scored": 1}}}
+    value, parts = tune.trial_value(doc, "x_tuned", "pd")
+    assert value == pytest.approx((0.25 * tune.FAIL_SCORE) ** 0.5, rel=1e-12)
+    assert parts == {"overall_score": 0.25, "cells_scored": 1, "cells_failed": 1}
+    doc["summary"]["x_tuned"] = {"overall_score": None, "cells_scored": 0}
+    assert tune.trial_value(doc, "x_tuned", "pd")[0] == pytest.approx(tune.FAIL_SCORE, rel=1e-12)
