@@ -36,6 +36,7 @@ from typing import Any
 
 from ..cli_args import out_path, positive_int
 from ..files import quiet_mujoco, remove_stale_temps, write_text
+from ..report.page import write_report
 from ..specs.controller import LAWS, TUNABLE
 from ..specs.errors import SpecError
 from .evaluate import MAX_DRAWS, ControllerRef, WorkerDied, base_specs, evaluate, plan, suite_file
@@ -189,8 +190,6 @@ def plant_values(law: str, suite: Suite, factors) -> dict[str, dict[str, float]]
 def write_outputs(out: Path, study, info: dict[str, Any], suite: Suite, space) -> None:
     """``trials.csv``, and from the best trial ``tuned.toml``, ``metrics.md``, ``tuning.png``;
     then the report page."""
-    from ..report.page import write_report
-
     trials = study.get_trials(deepcopy=False)
     write_text(out / "trials.csv", trials_csv(trials, space))
     done = [t for t in trials if t.state.name == "COMPLETE"]
@@ -226,9 +225,6 @@ def _metrics_md(head: dict, factors, per_plant: dict) -> str:
 
 
 def _figure(done, path: Path, law: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from ..files import atomic_path
@@ -362,6 +358,11 @@ def tune_command(args: argparse.Namespace, report=None) -> int:
 
 def _run_trials(optuna, study, args, info, suite, train, space, runs: int, report) -> None:
     law, label = info["law"], info["law"] + SUFFIX
+    import matplotlib  # here, before a signal can cut the import in half (in _figure)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
     complete = sum(1 for t in study.get_trials(deepcopy=False) if t.state.name == "COMPLETE")
     report(f"[tune {law}] {train.version}: {len(train.cells)} cells, {runs} runs per trial "
            f"({law} and {train.reference}); {complete} of {args.trials} trials done")
@@ -388,5 +389,12 @@ def _run_trials(optuna, study, args, info, suite, train, space, runs: int, repor
             report(f"[tune {law}] trial {trial.number} ({complete}/{args.trials}): score {value:.4g} "
                    f"in {seconds:.0f} s; best {best.value:.4g} (trial {best.number})")
             write_outputs(args.out, study, info, suite, space)
-    finally:
-        write_outputs(args.out, study, info, suite, space)
+    except BaseException:
+        # interrupted: the folder takes the storage's last word (the trial marked FAIL); each file
+        # is replaced whole, so a failure here leaves the previous trial's consistent files
+        try:
+            write_outputs(args.out, study, info, suite, space)
+        except Exception as err:  # noqa: BLE001 (the interruption is what to report)
+            report(f"[tune {law}] the folder describes the trials before the last: {err}")
+        raise
+    write_outputs(args.out, study, info, suite, space)
