@@ -29,7 +29,11 @@ def test_every_law_of_every_scorecard_has_a_row_with_its_interval():
         assert f"({doc['suite']['version']})" in text
         for law in doc["laws"]:
             e = doc["summary"][law]
-            row = next(line for line in text.splitlines() if line.startswith("| ") and f"| {law} |" in line)
+            # the row in this suite version's table (one table per version)
+            section = next(part for part in text.split("\n## ")
+                           if part.startswith(f"Suite {doc['suite']['name']} ({doc['suite']['version']})"))
+            row = next(line for line in section.splitlines()
+                       if line.startswith("| ") and f"| {law} |" in line)
             assert f"| {leaderboard._fmt(e['overall_score'])} |" in row
             ci = e.get("overall_ci")
             if ci:

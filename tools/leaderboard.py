@@ -82,9 +82,10 @@ def page(folder: Path = SCORECARDS) -> str:
     for version, s in suites.items():
         suite, env = s["suite"], s["env"]
         kind = "the quick version" if suite.get("quick") else "the full suite"
-        sel = ", a selection of its cells" if suite.get("selected") else ""
+        if suite.get("selected"):
+            kind = f"a selection of {kind}'s cells"
         out += [f"## Suite {suite['name']} ({version})", "",
-                f"{kind.capitalize()}{sel} (`{suite['file']}`, {suite['cells']} cells, reference law "
+                f"{kind[0].upper()}{kind[1:]} (`{suite['file']}`, {suite['cells']} cells, reference law "
                 f"{suite['reference']}), MuJoCo {env['mujoco_version']}, afc_mj {env['afc_mj_version']}.",
                 ""]
         if s["score"].get("formula"):
