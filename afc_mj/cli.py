@@ -92,8 +92,8 @@ def _list() -> None:
     print("plants (afc-mj run --plant NAME_OR_TOML):")
     for name, path in bundled_plants().items():
         print(f"  {name:16s} {path.parent.name}/{path.name}")
-    print(f"controllers (--controller): {', '.join(LAWS)}, all (regressor only on plants that "
-          "supply one), or a .toml file")
+    print(f"controllers (--controller): {', '.join(LAWS)}, all (regressor and computed_torque "
+          "only on plants that supply a regressor), or a .toml file")
     from .study.cli_study import bundled_studies
     from .suite.spec import bundled_suites
 
