@@ -13,6 +13,6 @@ python3 -m venv "$tmp/venv"
   echo "# The exact versions CI and the README's two commands install: pip install -c constraints.txt ..."
   echo "# pyproject.toml keeps ranges for library use; this lock is what the published numbers were made"
   echo "# with (MuJoCo $("$tmp/venv/bin/python" -c 'import mujoco; print(mujoco.__version__)'); .ci/run also proves MuJoCo 4.0.1). Python 3.11. Remade by tools/lock.sh."
-  "$tmp/venv/bin/pip" freeze --exclude afc_mj --exclude afc-mj
+  "$tmp/venv/bin/pip" freeze --all --exclude pip --exclude afc_mj --exclude afc-mj  # --all keeps setuptools, which torch depends on
 } > constraints.txt
 echo "wrote constraints.txt"
