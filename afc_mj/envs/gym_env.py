@@ -172,7 +172,7 @@ class ConstrainedEnv(gym.Env):
         if self._ended:
             raise RuntimeError("the episode has ended (terminated or truncated); call reset() "
                                "before step()")
-        tau = self._action(action)
+        tau = self._torque(self._action(action))
         obs = self.last_observation
         for _ in range(self.frame_skip):
             t = obs.t
@@ -222,21 +222,26 @@ class ConstrainedEnv(gym.Env):
     # --- pieces ----------------------------------------------------------------------
 
     def _action(self, action) -> np.ndarray:
-        """``action`` as torques clipped to the box; ValueError naming the expected shape
+        """``action`` (float64) clipped to the box; ValueError naming the expected shape
         (no broadcasting: a scalar for a 2-actuator plant is refused) or a non-finite entry."""
         shape = self.action_space.shape
+        box = f"in [{self.action_space.low.min():g}, {self.action_space.high.max():g}]"
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"action: expected an array of shape {shape} (one torque per "
+            raise ValueError(f"action: expected an array of shape {shape} {box} (one per "
                              f"actuator: {', '.join(self.plant_spec.actuators)}), got "
                              f"{type(action).__name__}") from None
         if a.shape != shape:
-            raise ValueError(f"action: expected shape {shape} (one torque per actuator: "
+            raise ValueError(f"action: expected shape {shape} {box} (one per actuator: "
                              f"{', '.join(self.plant_spec.actuators)}), got shape {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action: expected finite torques, got {a.tolist()}")
+            raise ValueError(f"action: expected finite values, got {a.tolist()}")
         return np.clip(a, self.action_space.low, self.action_space.high)
+
+    def _torque(self, action: np.ndarray) -> np.ndarray:
+        """The torques (N m or N) of a checked action: the action itself here."""
+        return action
 
     def _advance_ghost(self, obs: Observation, nxt: Observation) -> None:
         """Integrate the rolling plant's reference ghost over one control period."""

@@ -282,9 +282,7 @@ class LearningEnv(ConstrainedEnv):
         return self._vector(self.last_observation), self._info(self.last_observation)
 
     def step(self, action):
-        a = self._normalized(action)
-        self._last_action = a
-        obs, reward, terminated, truncated, info = super().step(a * self.action_scale)
+        obs, reward, terminated, truncated, info = super().step(action)
         if not terminated:
             e = np.asarray(self.last_observation.q)[self._free] - self.last_observation.q_ref
             self._diverged = bool(np.max(np.abs(e)) > self.divergence)
@@ -295,24 +293,10 @@ class LearningEnv(ConstrainedEnv):
 
     # --- pieces ----------------------------------------------------------------------
 
-    def _normalized(self, action) -> np.ndarray:
-        shape = self.action_space.shape
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action: expected an array of shape {shape} in [-1, 1] (one per "
-                             f"actuator: {', '.join(self.plant_spec.actuators)}), got "
-                             f"{type(action).__name__}") from None
-        if a.shape != shape:
-            raise ValueError(f"action: expected shape {shape} in [-1, 1] (one per actuator: "
-                             f"{', '.join(self.plant_spec.actuators)}), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action: expected finite values, got {a.tolist()}")
-        return np.clip(a, -1.0, 1.0)
-
-    def _action(self, action) -> np.ndarray:
-        # step() passes a * action_scale, already in the box of the scale
-        return np.asarray(action, dtype=np.float64)
+    def _torque(self, action: np.ndarray) -> np.ndarray:
+        """``tau = a * action_scale`` of the checked action ``a`` (clipped to [-1, 1])."""
+        self._last_action = action
+        return action * self.action_scale
 
     def _vector(self, obs: Observation) -> np.ndarray:
         return self.features(obs)
