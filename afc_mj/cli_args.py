@@ -7,15 +7,24 @@ import math
 from pathlib import Path
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1 (``--jobs``, ``--workers``)."""
+def _int_at_least(text: str, low: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (``--jobs``, ``--workers``)."""
+    return _int_at_least(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (``--seed``)."""
+    return _int_at_least(text, 0)
 
 
 def positive_float(text: str, what: str = "a positive number") -> float:

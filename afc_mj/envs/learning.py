@@ -255,12 +255,9 @@ class LearningEnv(ConstrainedEnv):
             plant_spec = dataclasses.replace(plant_spec, scale=tuple(
                 (f"{b}.{part}", x) for b, x in self._scale_factors.items()
                 for part in ("mass", "inertia")))
-        if plant_spec is not self.plant_spec:
+        if plant_spec is not self.plant_spec:  # a new draw, or back to the nominal plant
             self.plant_spec = plant_spec
             self.plant = build_plant(plant_spec)
-        elif self._base_plant_spec is not self.plant_spec:
-            self.plant_spec = self._base_plant_spec
-            self.plant = build_plant(self.plant_spec)
         task = self._base_task_spec
         if dscale != 1.0:
             d = task.disturbance

@@ -34,7 +34,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..cli_args import out_path, positive_int
+from ..cli_args import nonnegative_int, out_path, positive_int
 from ..files import quiet_mujoco, remove_stale_temps, write_text
 from ..report.page import write_report
 from ..specs.controller import LAWS, TUNABLE
@@ -259,7 +259,8 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--trials", type=positive_int, required=True, metavar="N",
                    help="completed trials the study should hold (a rerun continues to N)")
     p.add_argument("--out", type=out_path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--seed", type=_seed, default=0, help="the sampler's seed, an integer >= 0 (default: 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0,
+                   help="the sampler's seed, an integer >= 0 (default: 0)")
     p.add_argument("--jobs", type=positive_int, default=None, metavar="J",
                    help="worker processes per trial (default: number of CPUs)")
     p.add_argument("--cells", default=None,
@@ -268,16 +269,6 @@ def add_tune_parser(subparsers) -> argparse.ArgumentParser:
                    help=f"at most K Monte Carlo draws per training cell (default: {DEFAULT_DRAWS})")
     p.add_argument("--quick", action="store_true", help="the suite's tiny version (smoke tests)")
     return p
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
 
 
 class _Terminated(BaseException):
