@@ -15,8 +15,7 @@ import math
 from dataclasses import dataclass, replace
 
 from .control.fuzzy import Membership
-from .specs.controller import (AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec,
-                               SlidingSpec)
+from .specs.controller import AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec, SlidingSpec
 from .specs.task import DisturbanceSpec, InitialState, ReferenceSpec, SurfaceSpec, TaskSpec
 
 SOURCE = "afc_mj/paper.py"

@@ -2,8 +2,17 @@
 (what to track and what disturbs), :class:`ControllerSpec` (the law and its settings), and
 their TOML loaders."""
 
-from .controller import (LAWS, TUNABLE, AdaptationSpec, ControllerSpec, Gains, PartitionSpec,
-                         SetsSpec, SlidingSpec, with_field)
+from .controller import (
+                         LAWS,
+                         TUNABLE,
+                         AdaptationSpec,
+                         ControllerSpec,
+                         Gains,
+                         PartitionSpec,
+                         SetsSpec,
+                         SlidingSpec,
+                         with_field,
+)
 from .errors import SpecError
 from .plant import HolonomicConstraint, PlantSpec, RollingConstraint
 from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
