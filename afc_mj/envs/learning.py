@@ -142,10 +142,13 @@ class Features:
         high[self.layout["err"]] = np.where(self.free_hinge, np.float32(math.pi), np.inf)
         return high
 
+    def wrap(self, e: np.ndarray) -> np.ndarray:
+        """An error of the free coordinates (``(..., kappa)``), wrapped to (-pi, pi] on hinges."""
+        return np.where(self.free_hinge, np.angle(np.exp(1j * e)), e)
+
     def wrapped_error(self, obs: Observation) -> np.ndarray:
         """``q_free - q_ref`` (kappa,), wrapped to (-pi, pi] on hinges."""
-        e = np.asarray(obs.q, dtype=np.float64)[self.free] - obs.q_ref
-        return np.where(self.free_hinge, np.angle(np.exp(1j * e)), e)
+        return self.wrap(np.asarray(obs.q, dtype=np.float64)[self.free] - obs.q_ref)
 
     @staticmethod
     def force_error(obs: Observation) -> np.ndarray | None:
@@ -156,14 +159,26 @@ class Features:
         return np.nan_to_num(np.asarray(obs.lam, dtype=np.float64)) - obs.lambda_d
 
     def __call__(self, obs: Observation) -> np.ndarray:
-        phase = np.append(self.omega * obs.t + self.phase, 2 * math.pi * obs.t / self.period)
-        q = np.asarray(obs.q, dtype=np.float64)
-        f = self.force_error(obs)
-        parts = [self.wrapped_error(obs), np.asarray(obs.qd)[self.free] - obs.qd_ref,
-                 np.cos(q[self.hinges]), np.sin(q[self.hinges]), obs.qd,
-                 f if f is not None else np.zeros(0), np.cos(phase[:-1]), np.sin(phase[:-1]),
-                 np.cos(phase[-1:]), np.sin(phase[-1:])]
-        return np.concatenate(parts).astype(np.float32)
+        lam_d = None if obs.lambda_d is None else np.asarray(obs.lambda_d)
+        return self.stacked(np.array([obs.t]), np.asarray(obs.q)[None], np.asarray(obs.qd)[None],
+                            np.asarray(obs.lam, dtype=np.float64)[None],
+                            np.asarray(obs.q_ref)[None], np.asarray(obs.qd_ref)[None], lam_d)[0]
+
+    def stacked(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, lam: np.ndarray,
+                q_ref: np.ndarray, qd_ref: np.ndarray, lambda_d: np.ndarray | None) -> np.ndarray:
+        """The observations ``(N, size)`` (float32) of ``N`` states: ``t`` (N,), ``q``, ``qd``
+        (N, n), ``lam`` (N, m; NaN counts as 0), ``q_ref``, ``qd_ref`` (N, kappa), ``lambda_d``
+        (m,) or None (the vector environment's batch; one state is ``N = 1``)."""
+        t = np.asarray(t, dtype=np.float64)[:, None]
+        q = np.asarray(q, dtype=np.float64)
+        phase = np.concatenate([self.omega * t + self.phase, 2 * math.pi * t / self.period], axis=1)
+        f = (np.nan_to_num(lam) - lambda_d if lambda_d is not None
+             else np.zeros((len(t), 0)))
+        parts = [self.wrap(q[:, self.free] - q_ref), np.asarray(qd)[:, self.free] - qd_ref,
+                 np.cos(q[:, self.hinges]), np.sin(q[:, self.hinges]), qd, f,
+                 np.cos(phase[:, :-1]), np.sin(phase[:, :-1]), np.cos(phase[:, -1:]),
+                 np.sin(phase[:, -1:])]
+        return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 class LearningEnv(ConstrainedEnv):
@@ -303,10 +318,14 @@ class LearningEnv(ConstrainedEnv):
         f = self.features.force_error(obs)
         costs = {"cost_tracking": float(e @ e), "cost_force": float(f @ f) if f is not None else 0.0,
                  "cost_effort": float(np.mean(np.square(self._last_action)))}
-        return {**costs,
-                "reward_tracking": math.exp(-costs["cost_tracking"] / self.tracking_scale**2),
-                "reward_force": (self.force_weight * math.exp(-costs["cost_force"] / self.force_scale**2)
-                                 if f is not None else 0.0),
+        return {**costs, **self.pay(costs, f is not None)}
+
+    def pay(self, costs: dict, force: bool, exp=math.exp) -> dict:
+        """The reward's parts from its costs (module docstring; numbers, or arrays with an
+        ``exp`` that maps them as ``math.exp`` does: the vector environment's batch)."""
+        return {"reward_tracking": exp(-costs["cost_tracking"] / self.tracking_scale**2),
+                "reward_force": (self.force_weight * exp(-costs["cost_force"] / self.force_scale**2)
+                                 if force else 0.0),
                 "reward_effort": -self.effort_weight * costs["cost_effort"]}
 
     def _reward(self, obs: Observation) -> float:
