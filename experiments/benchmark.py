@@ -26,7 +26,10 @@ taken side by side):
 * the batched engine (``afc_mj.run.batched.benchmark_batch``): Example 1 Case 2 fuzzy on
   N = 256 and 1024 sims, 2 threads, against open-loop ``Batch.rollout``.
 
-``--json`` writes ``[{"plant", "law", "engine", "bare_us", "closed_us", "ratio", "bare_median_us",
+``--plants a,b`` times only those plants. A compiled run that the fused loop does not take runs
+on the reference loop (its recording's ``loop``, printed ``compiled*``).
+
+``--json`` writes ``[{"plant", "law", "engine", "loop", "bare_us", "closed_us", "ratio", "bare_median_us",
 "closed_median_us", "ratio_min", "ratio_median", "ratio_max", "rounds"}, ...,
 {"engine": "batched", "nsim", "rollout_us", "closed_us", "ratio", ...},
 {"jit_cold_s", "jit_warm_s"}, {"paper_wall_s", "paper_wall_cold_s"}]``.
@@ -51,6 +54,7 @@ from afc_mj.control.build import ENGINES
 from afc_mj.physics.build import build_plant
 from afc_mj.run.commands import case_run, plant_specs
 from afc_mj.run.runs import RunSpec, simulate
+from afc_mj.specs.errors import SpecError
 from afc_mj.tasks import Task
 
 # (plant, law, run): the paper's cases for the paper's plants, the plant files' own
@@ -60,10 +64,22 @@ PAPER_CASES = {("arm_circle", "fuzzy"): "case2", ("arm_circle", "pd"): "case4",
                ("wheel", "pd"): "case7_pd", ("wheel", "regressor"): "case7_regressor"}
 
 
-def runs() -> list[tuple[str, str, RunSpec]]:
-    out = [(p, law, case_run(c)) for (p, law), c in PAPER_CASES.items()]
-    for name in ("three_link_arm", "diff_drive"):
-        plant, task, controllers = plant_specs(name, None, "all")
+# The bundled plants beyond the paper's, each with every law it supports ("all").
+OTHER_PLANTS = ("three_link_arm", "diff_drive", "panda_wipe", "mobile_manipulator")
+
+
+def runs(plants: tuple[str, ...] | None = None) -> list[tuple[str, str, RunSpec]]:
+    """``(plant, law, run)`` of every bundled plant and law, or of ``plants`` only."""
+    out = [(p, law, case_run(c)) for (p, law), c in PAPER_CASES.items()
+           if plants is None or p in plants]
+    for name in OTHER_PLANTS:
+        if plants is not None and name not in plants:
+            continue
+        try:
+            plant, task, controllers = plant_specs(name, None, "all")
+        except SpecError as e:  # a plant this checkout does not bundle yet
+            print(f"skipping {name}: {e}", file=sys.stderr)
+            continue
         out += [(name, c.law, RunSpec(plant, task, c, name, c.law)) for c in controllers]
     return out
 
@@ -152,13 +168,17 @@ def main() -> None:
     ap.add_argument("--batch-duration", type=float, default=2.0,
                     help="simulated seconds of the batched-engine timing")
     ap.add_argument("--json", type=Path, help="write the results as JSON")
+    ap.add_argument("--plants", help="comma-separated plant names (default: every bundled plant)")
     args = ap.parse_args()
+    plants = None if args.plants is None else tuple(args.plants.split(","))
     rows = []
     print("us per control step: min / median over the rounds; ratio: min / median / max")
     print(f"{'plant':15s} {'law':10s} {'engine':9s} {'closed us':>17s} {'bare us':>17s} "
           f"{'ratio':>18s}")
-    for plant, law, run in runs():
-        simulate(run, duration=0.05, engine="compiled")  # JIT and caches warm
+    for plant, law, run in runs(plants):
+        # JIT and caches warm; the loop the compiled engine took (fused, or the reference loop
+        # where the fused one does not apply: metadata["loop_reason"])
+        loop = simulate(run, duration=0.05, engine="compiled").metadata.get("loop", "")
         bare = BareReplay(run, *replay_inputs(run, args.duration))  # as many steps as --duration
         times = {e: {"closed": [], "bare": []} for e in ENGINES}
         for _ in range(args.repeat):  # interleaved: bare replay, closed loop, for each engine
@@ -171,7 +191,8 @@ def main() -> None:
         for engine in ENGINES:
             c, b = np.array(times[engine]["closed"]), np.array(times[engine]["bare"])
             ratio = c / b
-            row = {"plant": plant, "law": law, "engine": engine, "bare_us": round(b.min(), 3),
+            row = {"plant": plant, "law": law, "engine": engine,
+                   "loop": loop if engine == "compiled" else "reference", "bare_us": round(b.min(), 3),
                    "closed_us": round(c.min(), 3), "ratio": round(c.min() / b.min(), 3),
                    "bare_median_us": round(float(np.median(b)), 3),
                    "closed_median_us": round(float(np.median(c)), 3),
@@ -179,7 +200,8 @@ def main() -> None:
                    "ratio_max": round(ratio.max(), 3), "rounds": args.repeat}
             rows.append(row)
             noise = "  noise (a ratio < 1 is not real)" if row["ratio_median"] < 1 else ""
-            print(f"{plant:15s} {law:10s} {engine:9s} {c.min():8.2f} {np.median(c):8.2f} "
+            shown = engine if row["loop"] != "reference" or engine == "reference" else "compiled*"
+            print(f"{plant:15s} {law:10s} {shown:9s} {c.min():8.2f} {np.median(c):8.2f} "
                   f"{b.min():8.2f} {np.median(b):8.2f} {ratio.min():5.2f} {np.median(ratio):5.2f} "
                   f"{ratio.max():5.2f}{noise}", flush=True)
     from afc_mj.run.batched import benchmark_batch

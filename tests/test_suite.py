@@ -248,7 +248,7 @@ def test_bad_controllers_give_one_line_errors(tmp_path, capsys, controller, matc
 def test_bad_suites_and_cells_give_one_line_errors(tmp_path, capsys):
     assert ev.evaluate_command(_args(tmp_path, suite="v9")) == 2
     assert capsys.readouterr().err == ("afc-mj: error: v9: --suite: no bundled suite of that name "
-                                       "(known: v1, v2; or give a .toml path)\n")
+                                       "(known: v1, v2, v3; or give a .toml path)\n")
     assert ev.evaluate_command(_args(tmp_path, cells="nothing/*")) == 2
     assert capsys.readouterr().err.startswith("afc-mj: error: nothing/*: --cells: matches no cell")
     bad = tmp_path / "file"
