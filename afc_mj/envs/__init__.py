@@ -23,6 +23,9 @@ actions, a bounded reward, phase features instead of time, termination at diverg
 seeded random starts, ``max_episode_steps`` = :data:`LEARNING_STEPS`. Their keywords
 (``frame_skip``, ``reset_noise_scale``, ``camera_name``, ``plant`` = a bundled name or a plant
 ``.toml`` path, ...) go to :func:`afc_mj.envs.learning.learning_env`.
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` steps N of them
+at once (:func:`afc_mj.envs.vector.vector_env`: the batched engine, or a ``SyncVectorEnv`` for
+a plant it cannot batch; ``nthread`` sets the batch's threads).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def register_envs() -> None:
     for env_id, plant in LEARNING_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="afc_mj.envs.learning:learning_env",
+                               vector_entry_point="afc_mj.envs.vector:vector_env",
                                kwargs={"plant": plant}, max_episode_steps=LEARNING_STEPS)
 
 

@@ -1,0 +1,494 @@
+"""The ``-v1`` environments, N at once: :class:`VectorLearningEnv` on ``mujoco.batch``.
+
+``gymnasium.make_vec("afc_mj/ArmCircle-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+(:func:`vector_env`) steps N lanes of the same :class:`~afc_mj.envs.learning.LearningEnv`
+(plant, task, ``frame_skip``, action scale, reward, termination, truncation and observation,
+with the same keywords) in one call. Per control period it makes one ``Batch.step`` of the
+running lanes (on ``nthread`` threads, default 2) and one call of a compiled kernel (the
+plant's fault checks, lambda and the violation of the step just taken, the next period's
+disturbance); per env step the observation, the reward and ``info`` are numpy expressions over
+the N lanes, the same code as the single environment's (:meth:`Features.stacked
+<afc_mj.envs.learning.Features.stacked>`, :meth:`LearningEnv.pay
+<afc_mj.envs.learning.LearningEnv.pay>`).
+
+**Autoreset**: Gymnasium's default, ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``):
+the step after a lane terminated or truncated resets it (its action is ignored) and returns
+its reset observation with reward 0 and ``terminated = truncated = False``.
+
+**Reset**: ``reset(seed=s)`` seeds lane ``i`` with ``s + i`` (a list gives one seed per lane), as
+:class:`gymnasium.vector.SyncVectorEnv` does; each lane keeps its own generator, and autoresets
+draw from it. ``options`` go to every lane as the single environment takes them
+(``reset_noise_scale``, ``disturbance_scale``; ``reset_mask``, a bool array ``(N,)``, resets only
+those lanes); ``model_error`` > 0 is refused (every lane would need its own plant: use
+``vectorization_mode="sync"``). A reset is the single environment's own reset, run lane by lane
+on one template :class:`LearningEnv` whose integration state (``mj_getState``) is then copied
+into the lane: the reset observation and ``info`` are the single environment's by construction.
+
+**info**: a dict of arrays ``(N, ...)`` with a ``_key`` mask each (all True), as Gymnasium's
+vector environments give: ``t``, ``lambda``, ``fault`` (an object array: None, or the single
+environment's dict with ``cause``, ``t``, ``detail``), the reward's parts and costs,
+``constraint_violation``, ``diverged``, ``action_scale``, and ``model_scale`` (``{}``).
+
+**Exactness**: MuJoCo's state is bit-identical to a loop of ``mj_step`` per lane (the batch's
+guarantee), so for the same seeds and actions every lane's ``q``, ``qd``, faults, divergence,
+terminations and truncations are those of N single environments bit for bit. lambda is read
+from ``qfrc_constraint = J^T f`` (:func:`afc_mj.physics.readers.tendon_force`, exact mode:
+``mujoco.batch`` binds no ``efc_force``, which the single plant reads): it is ``efc_force`` itself
+whenever one float reproduces ``qfrc_constraint``, and 1 ulp from it otherwise (on the arm,
+``|J_2| < 1`` lets two neighbouring floats fit in about 38 % of the steps, and the one nearest
+the quotient is 1 ulp off about half of those times: :mod:`afc_mj.run.batched`). The
+observation's ``lambda - lambda_d`` is float32, so it agrees bit for bit unless such a 1-ulp
+difference crosses a float32 rounding boundary; the force's reward and cost (float64) agree to
+a few ulps. ``tests/test_gym_vector.py`` checks all of it against single environments.
+
+**Engines**: holonomic plants whose lambda the batch can read (one one-object tendon equality,
+MuJoCo's only constraint row: :func:`afc_mj.run.batched.unbatchable`) with nominal geometry,
+``B = I`` and a fixed surface are batched (``env.engine == "batch"``): the arm
+(``ArmCircle-v1``). The others (the three-link arm's measured geometry and its
+``singular_partition`` fault, the rolling plants' contacts, ``render_mode``) fall back to a
+:class:`~gymnasium.vector.SyncVectorEnv` of single environments with a one-line warning
+(``env.engine == "sync"``, ``env.engine_reason`` says why).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import warnings
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
+from gymnasium.vector.utils import batch_space
+from mujoco import batch as mjbatch
+from numba import njit, vectorize
+
+from ..physics.mjplant import BAD_WARNINGS
+from ..physics.readers import tendon_force
+from ..run.batch_kernels import RUNNING, WARNING, healthy
+from ..run.batched import unbatchable
+from ..tasks import Task
+from .learning import LearningEnv, learning_env
+
+NTHREAD = 2  # threads of the batch: the project's 2-core machine
+MUJOCO_ERROR = -1  # fault code of a lane MuJoCo raised an error in (the batch's SimulationError)
+
+_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@vectorize(["float64(float64)"])
+def _exp(x):
+    # math.exp as numba compiles it: the single environment's math.exp bit for bit (numpy's exp
+    # is not: its SIMD loop differs in the last bit for a few % of arguments)
+    return math.exp(x)
+
+
+@njit(nogil=True)
+def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qpos0, nq, qvel0,
+            nv, nefc, qfrc_c, ten_J, ten_len, tendon, rowadr, nnz, colind, lsq, target, len0,
+            eqd0, lam, viol, qfrc0, vadr, dist, dist_idx):
+    """One control period of the running lanes (``run[i]``): with ``measure``, the step just
+    taken (``ksteps + 1``; the plant's fault checks, :func:`healthy`, then lambda and the
+    violation of the plant's one tendon row); with ``apply``, the next period's disturbance
+    into ``qfrc_applied``. A lane that faults stops (``run[i] = False``, ``fault[i] = (code,
+    arg)``, NaN readings). Returns the number of lanes that faulted."""
+    nfail = 0
+    for i in range(run.shape[0]):
+        if not run[i]:
+            continue
+        if measure:
+            ksteps[i] += 1
+            code, arg = healthy(state[i], qpos0, nq, qvel0, nv, warn[i], warn_ids, warn0[i])
+            if code != RUNNING:
+                fault[i, 0] = code
+                fault[i, 1] = arg
+                run[i] = False
+                lam[i, 0] = np.nan
+                viol[i, 0] = np.nan
+                nfail += 1
+                continue
+            if nefc[i] != 1:  # rows beside the plant's: qfrc_constraint mixes them
+                fault[i, 2] += 1
+                lam[i, 0] = np.nan
+                viol[i, 0] = np.nan
+            else:
+                value = ten_len[i, tendon]
+                f = tendon_force(ten_J[i], rowadr, nnz, colind, qfrc_c[i], True)
+                lam[i, 0] = f / (2.0 * value if lsq else 1.0)
+                viol[i, 0] = value - target if lsq else (value - len0) - eqd0
+        if apply:
+            k = ksteps[i]
+            for c in range(vadr.shape[0]):
+                state[i, qfrc0 + vadr[c]] = dist[dist_idx[i], k, c]
+    return nfail
+
+
+def why_not_batched(env: LearningEnv) -> str | None:
+    """Why :class:`VectorLearningEnv` cannot batch this (reset) environment, or None."""
+    plant = env.plant
+    if env.render_mode is not None:
+        return "render_mode is set (the batch does not render)"
+    if plant.spec.kind != "holonomic":
+        return (f"{plant.spec.kind} plant: its contacts' readings (lost contact, slip) are not "
+                "batched yet")
+    reason = unbatchable(plant)
+    if reason is not None:
+        return reason
+    if plant.spec.holonomic.geometry != "nominal":
+        return ("measured geometry: the plant's singular_partition check of J(q) is not batched "
+                "yet")
+    if not plant.B_is_identity:
+        return "the input matrix B is not the identity"
+    if env.task.surface_moves:
+        return "the task's surface moves"
+    return None
+
+
+def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = NTHREAD,
+               max_episode_steps: int | None = None, **kwargs) -> VectorEnv:
+    """The ``vector_entry_point`` of the ``-v1`` ids: a :class:`VectorLearningEnv` of
+    ``num_envs`` lanes of :func:`~afc_mj.envs.learning.learning_env` ``(plant, **kwargs)``, or,
+    for an environment the batch cannot step (:func:`why_not_batched`), a
+    :class:`~gymnasium.vector.SyncVectorEnv` of them with a one-line warning (``engine ==
+    "sync"``, ``engine_reason``). ``max_episode_steps`` truncates as Gymnasium's ``TimeLimit``."""
+    _check_num_envs(num_envs)
+    probe = learning_env(plant, **kwargs)
+    probe.reset(seed=0)
+    reason = why_not_batched(probe)
+    if reason is None:
+        return VectorLearningEnv(probe, num_envs, nthread=nthread,
+                                 max_episode_steps=max_episode_steps)
+    probe.close()
+    warnings.warn(f"afc_mj vector env: {plant}: not batched ({reason}); stepping "
+                  f"{num_envs} single environments in a SyncVectorEnv", stacklevel=2)
+
+    def make():
+        env = learning_env(plant, **kwargs)
+        return gym.wrappers.TimeLimit(env, max_episode_steps) if max_episode_steps else env
+
+    env = SyncVectorEnv([make for _ in range(num_envs)])
+    env.engine, env.engine_reason = "sync", reason
+    return env
+
+
+def _check_num_envs(num_envs) -> None:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs: expected a positive integer, got {num_envs!r}")
+
+
+class VectorLearningEnv(VectorEnv):
+    """N lanes of one :class:`LearningEnv` on ``mujoco.batch`` (module docstring).
+
+    Parameters
+    ----------
+    env:
+        The template environment, reset (:func:`vector_env` makes it): its plant, task and
+        every setting are the lanes'; it runs each lane's reset and is never stepped.
+    num_envs:
+        Lanes (N >= 1).
+    nthread:
+        Threads of the batch (default :data:`NTHREAD`; results do not depend on it).
+    max_episode_steps:
+        Truncate at this many steps as Gymnasium's ``TimeLimit`` (None: the environment's own
+        ``duration`` only).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    engine = "batch"
+    engine_reason = None
+
+    def __init__(self, env: LearningEnv, num_envs: int, *, nthread: int = NTHREAD,
+                 max_episode_steps: int | None = None):
+        _check_num_envs(num_envs)
+        if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
+            raise ValueError(f"nthread: expected a positive integer, got {nthread!r}")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: expected a positive integer or None, got "
+                             f"{max_episode_steps!r}")
+        reason = why_not_batched(env)
+        if reason is not None:
+            raise ValueError(f"VectorLearningEnv: cannot batch {env.plant_spec.name!r}: {reason}")
+        self._env = env
+        N = self.num_envs = int(num_envs)
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = batch_space(env.observation_space, N)
+        self.action_space = batch_space(env.action_space, N)
+        self.metadata = {**self.metadata, "render_fps": env.metadata["render_fps"]}
+        self.render_mode = None
+        plant = env.plant
+        self.frame_skip, self.dt, self.substeps = env.frame_skip, plant.control_dt, plant.substeps
+        self.max_steps = env.max_steps
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.action_scale = env.action_scale.copy()
+        self.features = env.features
+        self.layout = env.layout
+        # The batch steps a copy of the template's model as its reset left it (the equality's
+        # target in eq_data); the lanes differ only in their state.
+        m = plant.model
+        # (``batch``: the lanes' mujoco.batch.Batch; its state rows are the lanes' states)
+        self.batch = self._batch = mjbatch.Batch(copy.copy(m), N, min(int(nthread), N))
+        b = self._batch
+        self.nthread = b.nthread
+        self._state = b.state
+        self._warning = b.warning
+        self._qpos, self._qvel = b.bind("qpos"), b.bind("qvel")
+        self._ctrl = b.bind("ctrl")
+        self._qfrc_c, self._ten_J = b.bind("qfrc_constraint"), b.bind("ten_J")
+        self._ten_len, self._nefc = b.bind("ten_length"), b.bind("nefc")
+
+        def off(name):  # a state component's offset in a row
+            return (b.bind(name).ctypes.data - b.state.ctypes.data) // b.state.itemsize
+
+        e = plant.eq_ids[0]
+        tendon = int(m.eq_obj1id[e])
+        self._cfg = dict(
+            warn_ids=np.array(BAD_WARNINGS, dtype=np.int64), qpos0=off("qpos"), nq=m.nq,
+            qvel0=off("qvel"), nv=m.nv, tendon=tendon, rowadr=int(m.ten_J_rowadr[tendon]),
+            nnz=int(m.ten_J_rownnz[tendon]), colind=np.ascontiguousarray(m.ten_J_colind,
+                                                                           dtype=np.int64),
+            lsq=plant.spec.holonomic.units == "length_squared", target=float(plant.target(0.0)),
+            len0=float(m.tendon_length0[tendon]), eqd0=float(m.eq_data[e, 0]),
+            qfrc0=off("qfrc_applied"), vadr=np.asarray(plant.vadr, dtype=np.int64))
+        self._qadr, self._act = np.asarray(plant.qadr), np.asarray(plant.actuator_ids)
+        self._free = env.features.free
+        # Signals of every control step k of an episode (t = k dt), by the task's own functions.
+        K = self.max_steps * self.frame_skip
+        self._K = K
+        ref = [env.task.reference(k * self.dt) for k in range(K + 1)]
+        self._q_ref = np.array([r[0] for r in ref])
+        self._qd_ref = np.array([r[1] for r in ref])
+        lam_d = env.task.lambda_d(0.0)
+        self._lam_d = None if lam_d is None else np.asarray(lam_d, dtype=np.float64)
+        self._dists: dict[Any, int] = {}
+        self._dist = np.zeros((0, K, len(plant.vadr)))
+        # Per lane.
+        self._rngs: list[np.random.Generator | None] = [None] * N
+        self._ksteps = np.zeros(N, dtype=np.int64)
+        self._steps = np.zeros(N, dtype=np.int64)
+        self._run = np.zeros(N, dtype=np.bool_)
+        self._fault = np.zeros((N, 3), dtype=np.int64)
+        self._warn0 = np.zeros((N, len(BAD_WARNINGS)), dtype=np.int64)
+        self._dist_idx = np.zeros(N, dtype=np.int64)
+        self._lam = np.full((N, 1), np.nan)
+        self._viol = np.full((N, 1), np.nan)
+        self._last_action = np.zeros((N, len(self.action_scale)))
+        self._autoreset = np.zeros(N, dtype=np.bool_)
+        self._obs = np.zeros((N, env.features.size), dtype=np.float32)
+        self._state_row = np.empty(mujoco.mj_stateSize(m, _INTEGRATION))
+        self._started = False
+        self.physics_steps = 0  # control periods stepped, summed over lanes (for benchmarks)
+
+    # --- gymnasium API -----------------------------------------------------------------
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        N = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.dtype != np.bool_ or mask.shape != (N,) or not mask.any():
+                raise ValueError(f"options.reset_mask: expected a bool array of shape ({N},) with "
+                                 f"a True, got {mask.dtype} {mask.shape}")
+            if not self._started and not mask.all():
+                raise ValueError("options.reset_mask: the first reset resets every lane")
+        spread = options.get("model_error", 0.0)
+        if isinstance(spread, (int, float)) and not isinstance(spread, bool) and spread > 0:
+            raise ValueError("options.model_error: the batched vector env runs one plant for "
+                             "every lane; use vectorization_mode='sync' for model error")
+        if seed is None or isinstance(seed, (int, np.integer)):
+            seeds = [None if seed is None else int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"seed: expected None, an int or {N} seeds, got {len(seeds)}")
+        lanes = np.flatnonzero(mask) if mask is not None else np.arange(N)
+        if isinstance(seed, (int, np.integer)):
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        infos = self._reset_lanes(lanes, [seeds[i] for i in lanes], options)
+        self._autoreset[lanes] = False
+        self._started = True
+        info = self._gather(infos, lanes, None)
+        return self._obs.copy(), info
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self._action(actions)
+        N = self.num_envs
+        resetting = np.flatnonzero(self._autoreset)
+        stepping = ~self._autoreset
+        run = self._run
+        run[:] = stepping
+        self._fault[stepping] = 0
+        self._last_action[stepping] = a[stepping]
+        tau = a * self.action_scale
+        rows = np.flatnonzero(stepping)
+        self._ctrl[np.ix_(rows, self._act)] = tau[rows]
+        self._kernel(False, True)
+        ids = None if run.all() else rows.astype(np.int32)
+        for p in range(self.frame_skip):
+            if ids is not None and ids.size == 0:
+                break
+            try:
+                self._batch.step(ids, nstep=self.substeps)
+            except mjbatch.SimulationError as err:
+                for i in np.asarray(err.ids, dtype=int):
+                    run[i] = False
+                    self._fault[i] = (MUJOCO_ERROR, 0, 0)
+                    self._ksteps[i] += 1
+                    self._lam[i] = self._viol[i] = np.nan
+                self.physics_steps += len(err.ids)
+                ids = np.flatnonzero(run).astype(np.int32)
+            n_run = N if ids is None else len(ids)
+            self.physics_steps += n_run
+            if self._kernel(True, p < self.frame_skip - 1):
+                ids = np.flatnonzero(run).astype(np.int32)
+        self._steps[stepping] += 1
+        faulted = stepping & (self._fault[:, 0] != RUNNING)
+        t = self._ksteps * self.dt
+        q, qd = self._qpos[:, self._qadr], self._qvel[:, self._cfg["vadr"]]
+        q_ref, qd_ref = self._q_ref[self._ksteps], self._qd_ref[self._ksteps]
+        e = q[:, self._free] - q_ref
+        with np.errstate(invalid="ignore"):
+            diverged = stepping & ~faulted & (np.max(np.abs(e), axis=1) > self._env.divergence)
+        terminated = faulted | diverged
+        truncated = stepping & ~terminated & (self._steps >= self.max_steps)
+        if self.max_episode_steps is not None:
+            truncated |= stepping & (self._steps >= self.max_episode_steps)
+        obs = self.features.stacked(t, q, qd, self._lam, q_ref, qd_ref, self._lam_d)
+        self._obs[stepping] = obs[stepping]
+        info, reward = self._step_info(t, q, q_ref, diverged)
+        infos = self._reset_lanes(resetting, [None] * len(resetting), {})
+        self._autoreset = terminated | truncated
+        reward[resetting] = 0.0
+        return (self._obs.copy(), reward, terminated, truncated,
+                self._gather(infos, resetting, info))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.batch = self._batch = None
+        self._env.close()
+
+    # --- pieces ----------------------------------------------------------------------
+
+    def _kernel(self, measure: bool, apply: bool) -> int:
+        c = self._cfg
+        return _period(measure, apply, self._run, self._ksteps, self._fault, self._state,
+                       self._warning, self._warn0, c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"],
+                       c["nv"], self._nefc, self._qfrc_c, self._ten_J, self._ten_len, c["tendon"],
+                       c["rowadr"], c["nnz"], c["colind"], c["lsq"], c["target"], c["len0"],
+                       c["eqd0"], self._lam, self._viol, c["qfrc0"], c["vadr"], self._dist,
+                       self._dist_idx)
+
+    def _action(self, actions) -> np.ndarray:
+        """The actions ``(N, n_act)`` as float64, clipped to [-1, 1] as the single environment
+        clips them; ValueError for another shape, a non-numeric dtype or a non-finite entry."""
+        shape = self.action_space.shape
+        arr = np.asarray(actions) if not isinstance(actions, np.ndarray) else actions
+        if arr.dtype.kind not in "fiub":
+            raise ValueError(f"actions: expected real numbers, shape {shape} in [-1, 1], got "
+                             f"dtype {arr.dtype}")
+        if arr.shape != shape:
+            raise ValueError(f"actions: expected shape {shape} (num_envs, actuators "
+                             f"{', '.join(self._env.plant_spec.actuators)}), got shape {arr.shape}")
+        a = arr.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+            raise ValueError(f"actions: expected finite values, lane(s) {bad.tolist()} are not")
+        space = self.single_action_space
+        return np.clip(a, space.low, space.high)
+
+    def _disturbance(self, spec) -> int:
+        """The row of ``self._dist`` holding this disturbance at every control step."""
+        if spec not in self._dists:
+            d = Task(self._env.task_spec).disturbance
+            table = np.array([d(k * self.dt) for k in range(self._K)]).reshape(self._K, -1)
+            self._dist = np.ascontiguousarray(np.concatenate([self._dist, table[None]]))
+            self._dists[spec] = len(self._dists)
+        return self._dists[spec]
+
+    def _reset_lanes(self, lanes, seeds, options) -> list[dict]:
+        """Reset ``lanes`` through the template environment's own reset; their observations
+        into ``self._obs``; returns their reset ``info``."""
+        env, infos = self._env, []
+        d = env.plant.data
+        for i, seed in zip(lanes, seeds, strict=True):
+            env.np_random = self._rngs[i] if self._rngs[i] is not None else seeding.np_random()[0]
+            obs, info = env.reset(seed=seed, options=options)
+            self._rngs[i] = env.np_random
+            mujoco.mj_getState(env.plant.model, d, self._state_row, _INTEGRATION)
+            self._state[i] = self._state_row
+            self._warning[i, :, 0] = d.warning.lastinfo
+            self._warning[i, :, 1] = d.warning.number
+            self._warn0[i] = d.warning.number[list(BAD_WARNINGS)]
+            self._dist_idx[i] = self._disturbance(env.task_spec.disturbance)
+            self._ksteps[i] = self._steps[i] = 0
+            self._lam[i] = self._viol[i] = np.nan
+            self._last_action[i] = 0.0
+            self._obs[i] = obs
+            infos.append(info)
+        return infos
+
+    def _step_info(self, t, q, q_ref, diverged):
+        """``info`` (arrays over every lane) and the reward of the lanes just stepped."""
+        env, N = self._env, self.num_envs
+        e = self.features.wrap(q[:, self._free] - q_ref)
+        force = self._lam_d is not None
+        f = np.nan_to_num(self._lam) - self._lam_d if force else np.zeros((N, 0))
+        costs = {"cost_tracking": np.sum(e * e, axis=1), "cost_force": np.sum(f * f, axis=1),
+                 "cost_effort": np.mean(np.square(self._last_action), axis=1)}
+        pay = {k: np.broadcast_to(v, (N,)).astype(np.float64)
+               for k, v in env.pay(costs, force, exp=_exp).items()}
+        reward = pay["reward_tracking"] + pay["reward_force"] + pay["reward_effort"]
+        v = self._viol
+        with np.errstate(invalid="ignore"):
+            violation = np.where(np.all(np.isfinite(v), axis=1), np.max(np.abs(v), axis=1), np.nan)
+        fault = np.full(N, None, dtype=object)
+        for i in np.flatnonzero(self._fault[:, 0] != RUNNING):
+            fault[i] = self._fault_dict(i)
+        info = {"t": t, "lambda": self._lam.copy(), "fault": fault, **costs, **pay,
+                "constraint_violation": violation, "diverged": diverged.copy(),
+                "action_scale": np.tile(self.action_scale, (N, 1))}
+        return info, reward
+
+    def _fault_dict(self, i: int) -> dict:
+        code, arg, _ = (int(x) for x in self._fault[i])
+        t = int(self._ksteps[i]) * self.dt - self.dt  # the plant's time - control_dt
+        if code == MUJOCO_ERROR:
+            return {"cause": "mujoco_error", "t": t,
+                    "detail": self._batch.error(i) or "MuJoCo raised an error"}
+        if code == WARNING:
+            w = BAD_WARNINGS[arg]
+            return {"cause": "mujoco_warning", "t": t,
+                    "detail": f"MuJoCo rejected the state or controls ({mujoco.mjtWarning(w).name}: "
+                              "it would reset or zero them)"}
+        return {"cause": "nonfinite_state", "t": t, "detail": "qpos or qvel is not finite"}
+
+    def _gather(self, infos: list[dict], lanes, step_info: dict | None) -> dict:
+        """One ``info``: the step's arrays with the reset ``infos`` of ``lanes`` written in, and a
+        ``_key`` mask per key (every lane has every key)."""
+        N = self.num_envs
+        if step_info is None:
+            step_info = {}
+        out = dict(step_info)
+        for i, info in zip(lanes, infos, strict=True):
+            for k, v in info.items():
+                if k == "model_scale":
+                    continue
+                if k not in out:
+                    out[k] = (np.full(N, None, dtype=object) if v is None or isinstance(v, dict)
+                              else np.zeros((N, *np.shape(v)), dtype=np.asarray(v).dtype))
+                out[k][i] = v
+        out["model_scale"] = {}
+        mask = np.ones(N, dtype=np.bool_)
+        if not step_info:  # a reset: only the lanes reset have an info
+            mask = np.zeros(N, dtype=np.bool_)
+            mask[lanes] = True
+        for k in list(out):
+            out[f"_{k}"] = mask.copy()
+        return out
