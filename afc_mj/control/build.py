@@ -54,7 +54,7 @@ from ..specs.task import TaskSpec
 from .approximator import BlockSpec, PartitionedFuzzyApproximator, PartitionedRBFApproximator
 from .force import ForceFeedback
 from .fuzzy import FuzzyPartition
-from .laws import HolonomicController, NonholonomicController
+from .laws import HolonomicController, MobileController, NonholonomicController
 from .projection import HardProjection, SmoothProjection
 from .regressors import ArmRegressor, DiagonalInertiaRegressor
 
@@ -186,13 +186,13 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
     if spec.law in ("regressor", "computed_torque"):
         _check_regressor(pspec, spec.law)
         return REGRESSORS[pspec.regressor](plant, spec, fixed=spec.law == "computed_torque")
-    holonomic = pspec.kind == "holonomic"
+    holonomic = pspec.kind != "nonholonomic"  # a mobile plant's law is Theorem 3.1's on zeta
     suffix = "L" if holonomic else "R"
     a = spec.adaptation
     gravity = a.bound("GR") is not None or (a.bound("Theta") is not None and holonomic)
     letters = ("M", "C", "G") if holonomic else ("M", "C") + (("G",) if gravity else ())
     position, velocity = fuzzy_inputs(pspec, task, spec)
-    n_out, kappa = (len(pspec.joints) if holonomic else len(pspec.free)), len(pspec.free)
+    n_out, kappa = _outputs(pspec), len(pspec.free)
     rules_m = int(np.prod([len(s) for _, s in position], dtype=float))
     rules_c = rules_m * int(np.prod([len(s) for _, s in velocity] or [1], dtype=float))
     weights = n_out * (kappa * rules_m + kappa * rules_c + rules_m)
@@ -216,17 +216,29 @@ def make_approximator(plant, task: TaskSpec, spec: ControllerSpec):
     kind = PartitionedRBFApproximator if spec.law == "rbf" else PartitionedFuzzyApproximator
     try:
         return kind(
-            n_out=len(pspec.joints) if holonomic else len(pspec.free), n_free=len(pspec.free),
+            n_out=n_out, n_free=len(pspec.free),
             position_sets=position, velocity_sets=velocity, blocks=blocks, joint=joint,
             suffix=suffix)
     except ValueError as err:
         raise spec_error(spec.source, "controller.partition", str(err)) from None
 
 
+def _outputs(pspec: PlantSpec) -> int:
+    """Outputs of the fuzzy approximator: F of (18) on every joint (holonomic), H of (47) on
+    each free coordinate (nonholonomic), F on every actuated coordinate zeta (mobile: one
+    actuator each)."""
+    if pspec.kind == "mobile":
+        return len(pspec.actuators)
+    return len(pspec.joints) if pspec.kind == "holonomic" else len(pspec.free)
+
+
 def _check_regressor(pspec: PlantSpec, law: str) -> None:
     if pspec.regressor is None:
         raise spec_error(pspec.source, "plant.regressor", f"plant {pspec.name!r} supplies no "
                          f"regressor, so the {law!r} controller is not available")
+    if pspec.kind == "mobile":
+        raise spec_error(pspec.source, "plant.regressor", f"plant {pspec.name!r} is mobile: the "
+                         "built-in regressors fit an arm or a rolling base, not both at once")
     if pspec.regressor not in REGRESSORS:
         raise spec_error(pspec.source, "plant.regressor", f"unknown regressor "
                          f"{pspec.regressor!r}; known: {', '.join(REGRESSORS)}")
@@ -260,8 +272,28 @@ def build_controller(plant, task: TaskSpec, spec: ControllerSpec, *, engine: str
     if engine == "compiled":
         from .compiled import compile_controller
 
+        if isinstance(ctrl, MobileController):  # the law on zeta compiled, the map around it not
+            return MobileController(zeta=ctrl.zeta, inner=compile_controller(ctrl.inner),
+                                    RtB_inv=ctrl.RtB_inv)
         return compile_controller(ctrl)
     return ctrl
+
+
+def _mobile_controller(plant, spec: ControllerSpec, approximator, options) -> MobileController:
+    """Theorem 3.1's law on the actuated coordinates zeta (the ones the actuators drive, rows
+    of ``B``), inside ``tau = (R^T B)^{-1} u`` (:class:`MobileController`)."""
+    info = plant.info
+    zeta = np.flatnonzero(np.abs(info.B).sum(axis=1) > 0)
+    RtB = info.B[zeta]  # R[zeta] = I
+    if RtB.shape[0] != RtB.shape[1] or np.linalg.matrix_rank(RtB) < len(zeta):
+        raise SpecError(f"{plant.spec.source}: plant.actuators: R^T B is not square and "
+                        "invertible (one motor per actuated coordinate)")
+    free = [list(zeta).index(i) for i in info.free_index]
+    force = ForceFeedback(spec.gains.k_lambda, mode=spec.force_mode)
+    inner = HolonomicController(free=free, gains=spec.gains, force=force, n=len(zeta),
+                                n_rows=info.n_lambda, approximator=approximator,
+                                dt=info.control_dt, **options)
+    return MobileController(zeta=zeta, inner=inner, RtB_inv=np.linalg.inv(RtB))
 
 
 def _reference_controller(plant, task: TaskSpec, spec: ControllerSpec):
@@ -277,6 +309,8 @@ def _reference_controller(plant, task: TaskSpec, spec: ControllerSpec):
         return HolonomicController(free=info.free_index, gains=spec.gains, force=force, n=info.n,
                                    n_rows=info.n_lambda, approximator=approximator,
                                    dt=info.control_dt, **options)
+    if plant.spec.kind == "mobile":
+        return _mobile_controller(plant, spec, approximator, options)
     RtB = info.B[list(info.free_index)]
     try:
         RtB_inv = np.linalg.inv(RtB)

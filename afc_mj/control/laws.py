@@ -14,6 +14,9 @@ MuJoCo objects.
   with ``approximator=None`` the robust part alone (Case 4).
 * :class:`NonholonomicController`: Corollary 4.1, eqs. (47)-(48),
   ``tau = (R^T B)^{-1} (Y2 theta2 - k0 xbar2)``, ``thetadot = Proj[-gamma Y2^T xbar2]``.
+* :class:`MobileController`: both at once (a rolling base with a holonomic constraint):
+  Theorem 3.1's law on the coordinates ``zeta`` the rolling leaves free, then
+  ``tau = (R^T B)^{-1} u`` as in (48).
 
 Two options configure the field's standard baselines on the same classes
 (:mod:`afc_mj.control.build`): ``theta_init``, the weights :meth:`reset` restores (with an
@@ -232,3 +235,62 @@ class NonholonomicController(_AdaptiveTracking):
             u = u + Y @ self.theta
             self._adapt(Y, xbar2)
         return self.RtB_inv @ u
+
+
+class MobileController:
+    """Theorem 3.1 in the coordinates ``zeta`` the rolling leaves free, for a mobile plant
+    (a rolling base with a holonomic constraint, :mod:`afc_mj.physics.mobile`;
+    ``models/mobile_manipulator/README.md`` derives it).
+
+    The rolling gives ``qd = R zetad`` (Corollary 4.1's ``R``, ``R[zeta] = I``); premultiplied
+    by ``R^T`` the dynamics (3) lose the rolling forces (PN3) and read, in ``zeta``,
+    ``A_R zetadd + R^T C_R zetad + R^T G = u + J_zeta^T lambda + R^T d`` with
+    ``u = R^T B tau`` and ``J_zeta = J_h R``: a holonomic system (9) of ``zeta`` whose
+    constraint rows are ``J_zeta``. ``inner`` is Theorem 3.1's law (23) on it (a
+    :class:`HolonomicController` over ``n = kappa_r`` coordinates with ``free`` the positions
+    of ``zeta1`` in ``zeta``, or its compiled twin): it sees ``zeta``, ``zetad``,
+    ``J = J_zeta`` and ``L = L_zeta``, and returns ``u = Y1 theta - k0 E xbar2 -
+    J_zeta^T lambda_c``; then ``tau = (R^T B)^{-1} u`` as in (48).
+
+    Parameters
+    ----------
+    zeta:
+        Indices of the actuated coordinates ``zeta`` in ``q`` (``kappa_r`` of them).
+    inner:
+        The law on ``zeta`` (a controller with ``reset``, ``control`` and optionally
+        ``diagnostics``).
+    RtB_inv:
+        ``(R^T B)^{-1}`` (``kappa_r x kappa_r``; the identity for unit-gear motors on ``zeta``).
+
+    The observation must carry ``J`` (``J_h``, m x n), ``R`` (n x kappa_r) and ``L``
+    (``R L_zeta``, n x kappa), as the mobile plant supplies them: ``J_zeta = J R`` and
+    ``L_zeta = L[zeta]`` (``R[zeta] = I``).
+    """
+
+    def __init__(self, *, zeta: Sequence[int], inner, RtB_inv: np.ndarray):
+        self.zeta = np.asarray(zeta, dtype=int)
+        self.inner = inner
+        self.RtB_inv = np.asarray(RtB_inv, dtype=float)
+        k = len(self.zeta)
+        if self.RtB_inv.shape != (k, k):
+            raise ValueError(f"(R^T B)^-1 must be {k}x{k}, got {self.RtB_inv.shape}")
+        self.diagnostics_schema = dict(getattr(inner, "diagnostics_schema", {}))
+
+    @property
+    def rule_count(self) -> int:
+        """The inner law's fuzzy rules (0 without a fuzzy approximator)."""
+        return int(getattr(self.inner, "rule_count", 0))
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """The inner law's (``theta_norm_sq``, ``projection_active``, ``lambda_c``)."""
+        return self.inner.diagnostics() if hasattr(self.inner, "diagnostics") else {}
+
+    def control(self, obs: Observation) -> np.ndarray:
+        """``tau = (R^T B)^{-1} u``, shape ``(kappa_r,)``, ``u`` the inner law's on ``zeta``."""
+        z = self.zeta
+        inner_obs = Observation(obs.t, obs.q[z], obs.qd[z], obs.lam, obs.q_ref, obs.qd_ref,
+                                obs.qdd_ref, obs.lambda_d, J=obs.J @ obs.R, L=obs.L[z])
+        return self.RtB_inv @ np.asarray(self.inner.control(inner_obs), dtype=float)

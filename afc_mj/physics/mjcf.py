@@ -71,7 +71,7 @@ def _edited(spec) -> bool:
     from .menagerie import is_menagerie
 
     return (is_menagerie(str(spec.mjcf)) or getattr(spec, "actuation", "mjcf") == "torque"
-            or (spec.kind == "holonomic" and spec.holonomic.surface is not None))
+            or (spec.holonomic is not None and spec.holonomic.surface is not None))
 
 
 def plant_mjspec(spec) -> tuple[mujoco.MjSpec, dict[str, Any]]:
@@ -102,7 +102,7 @@ def plant_mjspec(spec) -> tuple[mujoco.MjSpec, dict[str, Any]]:
 def _compile(spec, text: str) -> tuple[mujoco.MjModel, dict[str, Any]]:
     del text  # part of the key only: the file's content, so an edited file recompiles
     s, notes = plant_mjspec(spec)
-    if spec.kind == "holonomic" and spec.holonomic.surface is not None:
+    if spec.holonomic is not None and spec.holonomic.surface is not None:
         from .surface import add_surface, added_elements
 
         kept, s = add_surface(spec, s)

@@ -70,7 +70,10 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
         row["rms_slip"] = _rms(slip)
         row["max_slip"] = _max_abs(slip)
         row["max_friction_ratio"] = _max_abs(rec["friction_ratio"])
-        row["peak_lambda"] = _max_abs(per_contact_norm(rec["lambda"]))
+        if "contact_force" in rec.arrays:  # a mobile plant: lambda is its holonomic rows'
+            row["peak_contact_force"] = _max_abs(per_contact_norm(rec["contact_force"]))
+        else:
+            row["peak_lambda"] = _max_abs(per_contact_norm(rec["lambda"]))
     if "projection_active" in rec.arrays:
         active = rec["projection_active"]
         for j, g in enumerate(meta["arrays"]["projection_active"]["labels"]):

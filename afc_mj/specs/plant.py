@@ -77,6 +77,16 @@ class RollingConstraint:
 
 
 @dataclass(frozen=True)
+class MobileConstraint:
+    """Both kinds at once (``kind = "mobile"``): rolling contacts (``rolling``) and a holonomic
+    constraint (``holonomic``) on the coordinates the rolling leaves free
+    (:mod:`afc_mj.physics.mobile`, ``models/mobile_manipulator/README.md``)."""
+
+    holonomic: HolonomicConstraint
+    rolling: RollingConstraint
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     """An MJCF plant with its parts named once.
 
@@ -95,11 +105,11 @@ class PlantSpec:
 
     name: str
     mjcf: Path
-    kind: Literal["holonomic", "nonholonomic"]
+    kind: Literal["holonomic", "nonholonomic", "mobile"]
     joints: tuple[str, ...]
     actuators: tuple[str, ...]
     free: tuple[str, ...]
-    constraint: HolonomicConstraint | RollingConstraint
+    constraint: HolonomicConstraint | RollingConstraint | MobileConstraint
     keyframe: str | None = "initial"
     control_dt: float = 1e-3
     regressor: str | None = None
@@ -117,12 +127,21 @@ class PlantSpec:
 
     @property
     def holonomic(self) -> HolonomicConstraint | None:
+        """The holonomic constraint (of a holonomic plant, or the holonomic part of a mobile one)."""
+        if isinstance(self.constraint, MobileConstraint):
+            return self.constraint.holonomic
         return self.constraint if isinstance(self.constraint, HolonomicConstraint) else None
 
     @property
     def rolling(self) -> RollingConstraint | None:
+        """The rolling contacts (of a nonholonomic plant, or the rolling part of a mobile one)."""
+        if isinstance(self.constraint, MobileConstraint):
+            return self.constraint.rolling
         return self.constraint if isinstance(self.constraint, RollingConstraint) else None
 
+
+#: The kinds of plant: Theorem 3.1's, Corollary 4.1's, and both at once (afc_mj.physics.mobile).
+KINDS = ("holonomic", "nonholonomic", "mobile")
 
 #: The names of the built-in regressors (their functions: :data:`afc_mj.control.build.REGRESSORS`).
 REGRESSOR_NAMES = ("two_link_arm", "diagonal_inertia")
@@ -136,8 +155,9 @@ def _check(p: PlantSpec) -> None:
     if p.regressor is not None and p.regressor not in REGRESSOR_NAMES:
         raise spec_error(src, "plant.regressor", f"unknown regressor {p.regressor!r}; known: "
                          f"{', '.join(REGRESSOR_NAMES)}")
-    if p.kind not in ("holonomic", "nonholonomic"):
-        raise spec_error(src, "plant.kind", f"must be 'holonomic' or 'nonholonomic', got {p.kind!r}")
+    if p.kind not in KINDS:
+        raise spec_error(src, "plant.kind", f"must be 'holonomic', 'nonholonomic' or 'mobile', "
+                         f"got {p.kind!r}")
     if not p.joints or len(set(p.joints)) != len(p.joints):
         raise spec_error(src, "plant.joints", "name at least one joint, each once")
     if not p.free or len(set(p.free)) != len(p.free):
@@ -158,25 +178,14 @@ def _check(p: PlantSpec) -> None:
         if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0 < f < float("inf")):
             raise spec_error(src, f"plant.scale.{key}", f"a scale factor must be > 0, got {f!r}")
     n, k = len(p.joints), len(p.free)
-    if p.kind == "holonomic":
+    if p.kind == "mobile":
+        _check_mobile(p)
+    elif p.kind == "holonomic":
         c = p.constraint
         if not isinstance(c, HolonomicConstraint):
             raise spec_error(src, "plant.constraint", "a holonomic plant names its equality "
                              "constraints ([plant.constraint] equalities = [...])")
-        if c.surface is not None:
-            _check_surface(src, c)
-        elif not c.equalities:
-            raise spec_error(src, "plant.constraint.equalities", "name at least one equality "
-                             "(or declare a surface: [plant.constraint.surface])")
-        if c.units not in ("mujoco", "length_squared"):
-            raise spec_error(src, "plant.constraint.units", f"must be 'mujoco' or "
-                             f"'length_squared', got {c.units!r}")
-        if c.geometry not in ("measured", "nominal"):
-            raise spec_error(src, "plant.constraint.geometry", f"must be 'measured' or "
-                             f"'nominal', got {c.geometry!r}")
-        if c.targets is not None and len(c.targets) != len(c.equalities):
-            raise spec_error(src, "plant.constraint.targets", f"needs one value per equality "
-                             f"({len(c.equalities)}), got {len(c.targets)}")
+        _check_holonomic(src, c)
         if len(p.actuators) != n:
             raise spec_error(src, "plant.actuators", f"Theorem 3.1 needs every joint actuated "
                              f"(B invertible): {n} joints, {len(p.actuators)} actuators")
@@ -188,6 +197,48 @@ def _check(p: PlantSpec) -> None:
         if len(p.actuators) != k:
             raise spec_error(src, "plant.actuators", f"AN2 needs one actuator per free "
                              f"coordinate: {k} free, {len(p.actuators)} actuators")
+
+
+def _check_mobile(p: PlantSpec) -> None:
+    """A mobile plant: both tables, the holonomic one as the plant supports it (MuJoCo's
+    units, no targets: :mod:`afc_mj.physics.mobile`), and more actuators than free
+    coordinates (the actuated coordinates zeta are the free ones plus one dependent per
+    holonomic row; their count is checked against the rows when the plant is built)."""
+    src, c = p.source, p.constraint
+    if not isinstance(c, MobileConstraint) or not c.rolling.contacts:
+        raise spec_error(src, "plant.kind", "a mobile plant has both [plant.contacts] (its "
+                         "rolling contacts) and [plant.constraint] (its holonomic constraint)")
+    _check_holonomic(src, c.holonomic)
+    if c.holonomic.units != "mujoco":
+        raise spec_error(src, "plant.constraint.units", "a mobile plant takes MuJoCo's units "
+                         f"('mujoco'), got {c.holonomic.units!r}")
+    if c.holonomic.targets is not None:
+        raise spec_error(src, "plant.constraint.targets", "a mobile plant keeps the MJCF's "
+                         "targets (or its surface's)")
+    if c.holonomic.geometry != "measured":
+        raise spec_error(src, "plant.constraint.geometry", "a mobile plant measures its geometry "
+                         f"('measured'; R(q) changes with the heading), got {c.holonomic.geometry!r}")
+    if len(p.actuators) <= len(p.free):
+        raise spec_error(src, "plant.actuators", f"a mobile plant actuates every free coordinate "
+                         f"and one dependent per holonomic row: {len(p.free)} free, "
+                         f"{len(p.actuators)} actuators")
+
+
+def _check_holonomic(src: str, c: HolonomicConstraint) -> None:
+    if c.surface is not None:
+        _check_surface(src, c)
+    elif not c.equalities:
+        raise spec_error(src, "plant.constraint.equalities", "name at least one equality "
+                         "(or declare a surface: [plant.constraint.surface])")
+    if c.units not in ("mujoco", "length_squared"):
+        raise spec_error(src, "plant.constraint.units", f"must be 'mujoco' or "
+                         f"'length_squared', got {c.units!r}")
+    if c.geometry not in ("measured", "nominal"):
+        raise spec_error(src, "plant.constraint.geometry", f"must be 'measured' or "
+                         f"'nominal', got {c.geometry!r}")
+    if c.targets is not None and len(c.targets) != len(c.equalities):
+        raise spec_error(src, "plant.constraint.targets", f"needs one value per equality "
+                         f"({len(c.equalities)}), got {len(c.targets)}")
 
 
 def _vector(src: str, field: str, v) -> None:

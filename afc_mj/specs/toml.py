@@ -17,7 +17,15 @@ from typing import Any
 from ..control.fuzzy import Membership
 from .controller import LAWS, AdaptationSpec, ControllerSpec, Gains, PartitionSpec, SetsSpec, SlidingSpec
 from .errors import SpecError, spec_error
-from .plant import SURFACES, HolonomicConstraint, PlantSpec, RollingConstraint, SurfaceConstraint
+from .plant import (
+    KINDS,
+    SURFACES,
+    HolonomicConstraint,
+    MobileConstraint,
+    PlantSpec,
+    RollingConstraint,
+    SurfaceConstraint,
+)
 from .task import DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, SurfaceSpec, TaskSpec
 
 
@@ -137,38 +145,20 @@ MENAGERIE = "menagerie:"  # an mjcf naming a MuJoCo Menagerie robot (afc_mj.phys
 
 def parse_plant(doc: _Table, path: Path) -> PlantSpec:
     t = doc.table("plant", _PLANT, required=True)
-    kind = t.string("kind", required=True, choices=("holonomic", "nonholonomic"))
+    kind = t.string("kind", required=True, choices=KINDS)
     if kind == "holonomic":
         if t.has("contacts"):
             raise t.err("contacts", "a holonomic plant has [plant.constraint], not contacts")
-        c = t.table("constraint", {"equalities", "units", "geometry", "targets",
-                                   "project_initial", "surface"}, required=True)
-        surface = None
-        if c.has("surface"):
-            u = c.table("surface", {"site", "shape", "centre", "radius", "normal", "direction",
-                                    "solref", "solimp"}, required=True)
-            surface = SurfaceConstraint(
-                site=u.string("site", required=True),
-                shape=u.string("shape", required=True, choices=SURFACES),
-                centre=u.numbers("centre", required=True), radius=u.number("radius", None),
-                normal=u.numbers("normal"), direction=u.numbers("direction"),
-                solref=u.numbers("solref"), solimp=u.numbers("solimp"))
-        constraint: HolonomicConstraint | RollingConstraint = HolonomicConstraint(
-            equalities=c.names("equalities", required=surface is None),
-            units=c.string("units", "mujoco", choices=("mujoco", "length_squared")),
-            geometry=c.string("geometry", "measured", choices=("measured", "nominal")),
-            targets=c.numbers("targets"),
-            project_initial=c.boolean("project_initial", False), surface=surface)
-    else:
+        constraint: HolonomicConstraint | RollingConstraint | MobileConstraint = _holonomic(t)
+    elif kind == "nonholonomic":
         if t.has("constraint"):
             raise t.err("constraint", "a nonholonomic plant has [plant.contacts], not constraint")
-        c = t.table("contacts", {"pairs"}, required=True)
-        pairs = c.data.get("pairs")
-        if not isinstance(pairs, list) or not pairs or not all(
-                isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) and x for x in p)
-                for p in pairs):
-            raise c.err("pairs", f"expected a list of [wheel geom, ground geom] pairs, got {pairs!r}")
-        constraint = RollingConstraint(tuple((p[0], p[1]) for p in pairs))
+        constraint = _rolling(t)
+    else:  # both: the rolling base and the holonomic constraint (afc_mj.physics.mobile)
+        if not (t.has("constraint") and t.has("contacts")):
+            raise t.err("contacts" if t.has("constraint") else "constraint",
+                        "a mobile plant has both [plant.contacts] and [plant.constraint]")
+        constraint = MobileConstraint(holonomic=_holonomic(t), rolling=_rolling(t))
     keyframe = t.data.get("keyframe", "initial")
     if keyframe is not False:
         keyframe = t.string("keyframe", "initial")
@@ -183,6 +173,37 @@ def parse_plant(doc: _Table, path: Path) -> PlantSpec:
         free=t.names("free"), constraint=constraint, keyframe=keyframe,
         control_dt=t.number("control_dt", 1e-3), regressor=t.string("regressor"),
         scale=_scale(t), source=t.source)
+
+
+def _holonomic(t: _Table) -> HolonomicConstraint:
+    c = t.table("constraint", {"equalities", "units", "geometry", "targets",
+                               "project_initial", "surface"}, required=True)
+    surface = None
+    if c.has("surface"):
+        u = c.table("surface", {"site", "shape", "centre", "radius", "normal", "direction",
+                                "solref", "solimp"}, required=True)
+        surface = SurfaceConstraint(
+            site=u.string("site", required=True),
+            shape=u.string("shape", required=True, choices=SURFACES),
+            centre=u.numbers("centre", required=True), radius=u.number("radius", None),
+            normal=u.numbers("normal"), direction=u.numbers("direction"),
+            solref=u.numbers("solref"), solimp=u.numbers("solimp"))
+    return HolonomicConstraint(
+        equalities=c.names("equalities", required=surface is None),
+        units=c.string("units", "mujoco", choices=("mujoco", "length_squared")),
+        geometry=c.string("geometry", "measured", choices=("measured", "nominal")),
+        targets=c.numbers("targets"),
+        project_initial=c.boolean("project_initial", False), surface=surface)
+
+
+def _rolling(t: _Table) -> RollingConstraint:
+    c = t.table("contacts", {"pairs"}, required=True)
+    pairs = c.data.get("pairs")
+    if not isinstance(pairs, list) or not pairs or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) and x for x in p)
+            for p in pairs):
+        raise c.err("pairs", f"expected a list of [wheel geom, ground geom] pairs, got {pairs!r}")
+    return RollingConstraint(tuple((p[0], p[1]) for p in pairs))
 
 
 def _scale(t: _Table) -> tuple[tuple[str, float], ...]:
