@@ -96,6 +96,7 @@ def test_make_vec_gives_the_batched_env_with_gymnasium_spaces():
                 "diverged", "fault", "lambda"):
         assert info[key].shape[0] == 3 and info[f"_{key}"].all()
     assert u.nthread == 2
+    assert u.dropped_geoms == 75  # the arm's drawn circle, backdrop and link capsules
     env.close()
 
 
@@ -263,3 +264,32 @@ def test_bad_input_is_one_line_and_changes_nothing(tmp_path, monkeypatch):
         np.testing.assert_array_equal(o, o1)
         np.testing.assert_array_equal(r, r1)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_lean_model_keeps_every_geom_that_weighs(tmp_path):
+    """lean_model drops non-colliding geoms only when the dynamics' fields stay the same: a
+    link whose mass comes from its (non-colliding) capsule keeps the plant's model."""
+    import dataclasses
+    from pathlib import Path
+
+    from afc_mj.envs.vector import lean_model
+    from afc_mj.physics.build import build_plant
+    from afc_mj.run.commands import plant_specs
+
+    spec = plant_specs("arm_circle")[0]
+    plant = build_plant(spec)
+    lean, dropped = lean_model(plant)
+    assert dropped == 75 and lean.ngeom == 0
+    np.testing.assert_array_equal(lean.body_mass, plant.model.body_mass)
+    text = Path(spec.mjcf).read_text()
+    inertial = '<inertial pos="1 0 0" mass="1" diaginertia="1e-9 1e-9 1e-9"/>'
+    assert text.count(inertial) == 1
+    heavy = tmp_path / "arm_circle.xml"
+    # link 1's mass from its geoms: a capsule that may collide, and a drawn sphere that weighs
+    capsule = 'size="0.03" mass="0" contype="0" conaffinity="0"/>'
+    heavy.write_text(text.replace(inertial, "").replace(capsule, (
+        'size="0.03" mass="1" contype="1" conaffinity="1"/><geom type="sphere" size="0.1" '
+        'pos="1 0 0" mass="2" contype="0" conaffinity="0"/>'), 1))
+    plant = build_plant(dataclasses.replace(spec, mjcf=heavy))
+    lean, dropped = lean_model(plant)
+    assert dropped == 0 and lean.ngeom == plant.model.ngeom

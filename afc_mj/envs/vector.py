@@ -41,6 +41,11 @@ observation's ``lambda - lambda_d`` is float32, so it agrees bit for bit unless 
 difference crosses a float32 rounding boundary; the force's reward and cost (float64) agree to
 a few ulps. ``tests/test_gym_vector.py`` checks all of it against single environments.
 
+**The model**: the batch steps the plant's model without the geoms that can never collide
+(:func:`lean_model`; on the arm its 72 drawn chords of the circle, the backdrop and the links'
+capsules: about a fifth of its MuJoCo step), used only when every field the dynamics read is
+the plant's bit for bit; the state is the same, so the comparison above holds for it.
+
 **Engines**: holonomic plants whose lambda the batch can read (one one-object tendon equality,
 MuJoCo's only constraint row: :func:`afc_mj.run.batched.unbatchable`) with nominal geometry,
 ``B = I`` and a fixed surface are batched (``env.engine == "batch"``): the arm
@@ -66,6 +71,7 @@ from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 from numba import njit, vectorize
 
+from ..physics.mjcf import plant_mjspec
 from ..physics.mjplant import BAD_WARNINGS
 from ..physics.readers import tendon_force
 from ..run.batch_kernels import RUNNING, WARNING, healthy
@@ -145,6 +151,50 @@ def why_not_batched(env: LearningEnv) -> str | None:
     if env.task.surface_moves:
         return "the task's surface moves"
     return None
+
+
+# Model fields that may differ between the plant's model and the lean copy the batch steps
+# (lean_model): the removed geoms' own fields, the names' addresses, the bodies' geom ranges and
+# bounding volumes, and dof_length, which only sleeping reads (lean_model requires it disabled).
+_LEAN_FIELDS = ("geom_", "name_", "names", "bvh_", "_sizes", "body_geomadr", "body_geomnum",
+                "body_bvhadr", "body_bvhnum", "dof_length")
+
+
+def lean_model(plant) -> tuple[mujoco.MjModel, int]:
+    """The model the batch steps, and how many geoms it dropped: the plant's model without the
+    geoms that can never collide (``contype = conaffinity = 0``: the arm's 72 drawn chords of
+    the circle, its backdrop, its links' capsules), whose poses MuJoCo would otherwise compute
+    in every step (about a fifth of the arm's step). It is used only if it equals the plant's
+    model in every field but :data:`_LEAN_FIELDS` (masses, inertias and everything
+    ``mj_setConst`` derives from them, bit for bit) and no fluid forces or sleeping read the
+    geoms; else the plant's model itself (a copy) and 0."""
+    m = plant.model
+    opt = m.opt
+    if (plant.spec.scale or opt.density or opt.viscosity
+            or opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)):
+        return copy.copy(m), 0
+    try:
+        spec = plant_mjspec(plant.spec)[0]
+        drop = [g for g in spec.geoms if g.contype == 0 and g.conaffinity == 0]
+        for g in drop:
+            spec.delete(g)
+        lean = spec.compile() if drop else None
+    except (ValueError, mujoco.FatalError):  # something refers to a dropped geom
+        lean = None
+    if lean is None or lean.eq_data.shape != m.eq_data.shape:
+        return copy.copy(m), 0
+    lean.eq_data[:] = m.eq_data  # the plant's targets (written at reset)
+    for name in dir(m):
+        a = getattr(m, name, None)
+        if not isinstance(a, np.ndarray) or name.startswith(_LEAN_FIELDS):
+            continue
+        b = getattr(lean, name, None)
+        if not isinstance(b, np.ndarray) or a.shape != b.shape or a.tobytes() != b.tobytes():
+            return copy.copy(m), 0
+    for name in ("meaninertia", "meanmass"):
+        if getattr(m.stat, name) != getattr(lean.stat, name):
+            return copy.copy(m), 0
+    return lean, len(drop)
 
 
 def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = NTHREAD,
@@ -227,11 +277,12 @@ class VectorLearningEnv(VectorEnv):
         self.action_scale = env.action_scale.copy()
         self.features = env.features
         self.layout = env.layout
-        # The batch steps a copy of the template's model as its reset left it (the equality's
-        # target in eq_data); the lanes differ only in their state.
+        # The batch steps the template's model as its reset left it (the equality's target in
+        # eq_data), lean (lean_model); the lanes differ only in their state. ``batch``: the
+        # lanes' mujoco.batch.Batch, whose state rows are the lanes' states.
         m = plant.model
-        # (``batch``: the lanes' mujoco.batch.Batch; its state rows are the lanes' states)
-        self.batch = self._batch = mjbatch.Batch(copy.copy(m), N, min(int(nthread), N))
+        lean, self.dropped_geoms = lean_model(plant)
+        self.batch = self._batch = mjbatch.Batch(lean, N, min(int(nthread), N))
         b = self._batch
         self.nthread = b.nthread
         self._state = b.state
