@@ -159,7 +159,7 @@ class MobilePlant(NonholonomicPlant):
         lambda is their ``efc_force``. Equality rows come first, so they keep their place."""
         return self._rows.copy()
 
-    def _geometry_now(self) -> dict[str, np.ndarray]:
+    def current_geometry(self) -> dict[str, np.ndarray]:
         """``R``, ``J_h``, ``J_zeta = J_h R``, ``L_zeta`` and ``L = R L_zeta`` at the current
         position (:class:`GeometryError` when ``J_zeta2`` is near singular)."""
         R = self.R()  # runs the position stage: efc_J of this state
@@ -171,7 +171,7 @@ class MobilePlant(NonholonomicPlant):
 
     def _refresh_geometry(self, t: float) -> Fault | None:
         try:
-            self._geom = self._geometry_now()
+            self._geom = self.current_geometry()
         except GeometryError as err:
             return Fault(t, "singular_partition", str(err))
         return None
@@ -186,7 +186,7 @@ class MobilePlant(NonholonomicPlant):
 
     # --- initial state ---------------------------------------------------------------------
 
-    def _project(self, source: str, field: str, iterations: int = 50) -> None:
+    def project(self, source: str, field: str, iterations: int = 50) -> None:
         """Solve the holonomic rows for the dependent actuated coordinates (Newton), every
         other coordinate fixed."""
         m, d = self.model, self.data
@@ -214,7 +214,7 @@ class MobilePlant(NonholonomicPlant):
         d = self.data
         zd1 = d.qvel[self.vadr[self.free1]].copy()
         try:
-            g = self._geometry_now()
+            g = self.current_geometry()
         except GeometryError as err:
             raise SpecError(f"{source}: plant.free: {err} at the initial state") from None
         d.qvel[self.vadr] = g["L"] @ zd1
@@ -234,7 +234,7 @@ class MobilePlant(NonholonomicPlant):
         if init.qd is not None:
             self.data.qvel[self.vadr[self.free1]] = init.qd
         if self.spec.holonomic.project_initial or init.q is not None:
-            self._project(spec.source if init.q is not None else self.spec.source,
+            self.project(spec.source if init.q is not None else self.spec.source,
                           "task.initial.q" if init.q is not None else "plant.keyframe")
         if init.q is not None or init.qd is not None:
             self._complete_velocity(spec.source)
@@ -246,7 +246,7 @@ class MobilePlant(NonholonomicPlant):
         super().check_keyframe()
         self._reset_data()
         if self.spec.holonomic.project_initial:
-            self._project(self.spec.source, "plant.keyframe")
+            self.project(self.spec.source, "plant.keyframe")
         mujoco.mj_forward(self.model, self.data)
         rows = equality_rows(self.data, self.eq_ids)
         res = np.abs(self.data.efc_pos[rows]).max()

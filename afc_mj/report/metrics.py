@@ -70,9 +70,7 @@ def run_metrics(rec: Recording) -> dict[str, float | str]:
         row["rms_slip"] = _rms(slip)
         row["max_slip"] = _max_abs(slip)
         row["max_friction_ratio"] = _max_abs(rec["friction_ratio"])
-        if "contact_force" in rec.arrays:  # a mobile plant: lambda is its holonomic rows'
-            row["peak_contact_force"] = _max_abs(per_contact_norm(rec["contact_force"]))
-        else:
+        if "contact_force" not in rec.arrays:  # a mobile plant's lambda is its holonomic rows'
             row["peak_lambda"] = _max_abs(per_contact_norm(rec["lambda"]))
     if "projection_active" in rec.arrays:
         active = rec["projection_active"]

@@ -261,6 +261,10 @@ def _prepare(index: int, run: RunSpec, duration: float | None, models: _Models) 
     check_against_plant(run.task, run.plant)
     spec = run.plant
     plant = models.plant(spec)
+    if spec.kind not in _READINGS:  # no batch kernel for its kind: the single-run engine runs it
+        dt = plant.info.control_dt
+        return _Prep(index, run, Task(run.task), _steps(run, dt, duration), dt, {}, np.zeros(0),
+                     np.zeros((0, 2), dtype=np.int32), {}, {}, (), [], alone=unbatchable(plant))
     controller = build_controller(plant, run.task, run.controller, engine="compiled")
     if not isinstance(controller, (CompiledHolonomicController, CompiledNonholonomicController)):
         raise ValueError(f"simulate_batch: run {index} ({run.case}): no compiled controller")
@@ -341,6 +345,10 @@ def unbatchable(plant) -> str | None:
     no ``efc_*`` array, so the batch reads lambda from ``qfrc_constraint``, which is ``J^T
     lambda`` of the plant's rows only while they are MuJoCo's only rows."""
     m = plant.model
+    if plant.spec.kind == "mobile":
+        return ("a mobile plant's lambda is efc_force of its equality rows beside the wheels' "
+                "contact rows (mujoco.batch binds no efc_force to tell them apart), and its law "
+                "needs R(q) of every step: no batch kernel computes them")
     if type(plant) is not HolonomicPlant:
         return (f"the batched engine reads lambda of equality rows; a {type(plant).__name__}'s "
                 "comes from contact rows")
@@ -480,7 +488,7 @@ class _Names:
         self.all = ["t", "q", "qd", "q_ref", "qd_ref", "tau", "d", "lambda", "qpos", "qvel"]
         if kind == "holonomic":
             self.all.append("lambda_d")
-        self.all += list(_READINGS[kind]) + diag
+        self.all += list(_READINGS.get(kind, ())) + diag
         if record is None:
             self.wanted = set(self.all)
         else:
@@ -491,9 +499,9 @@ class _Names:
             if unknown:
                 raise ValueError(f"simulate_batch: record: unknown array(s) {unknown}; these runs record "
                                  f"{self.all}")
-        full = set(_HEALTH[kind]) | (set(_METRICS) if metrics else set())
+        full = set(_HEALTH.get(kind, ())) | (set(_METRICS) if metrics else set())
         self.rate: dict[str, int] = {}
-        for name in list(_KERNEL_SHARED) + list(_READINGS[kind]) + diag:
+        for name in list(_KERNEL_SHARED) + list(_READINGS.get(kind, ())) + diag:
             if name in full:
                 self.rate[name] = 1
             elif name in self.wanted:
