@@ -153,7 +153,8 @@ def test_a_fault_terminates_as_the_single_env():
     vec, ref = _make(3, duration=0.5), _Singles(3, duration=0.5)
     np.testing.assert_array_equal(vec.reset(seed=1)[0], ref.reset(seed=1))
     a = _actions(20, 3, seed=2)
-    vec.unwrapped.batch.bind("qvel")[2, 0] = np.inf
+    batch, row = vec.unwrapped.batch_of(2)
+    batch.bind("qvel")[row, 0] = np.inf
     ref.envs[2].unwrapped.plant.data.qvel[0] = np.inf
     for k in range(12):
         o, r, te, tr, info = vec.step(a[k])

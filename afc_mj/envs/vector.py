@@ -3,11 +3,13 @@
 ``gymnasium.make_vec("afc_mj/ArmCircle-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 (:func:`vector_env`) steps N lanes of the same :class:`~afc_mj.envs.learning.LearningEnv`
 (plant, task, ``frame_skip``, action scale, reward, termination, truncation and observation,
-with the same keywords) in one call. Per control period it makes one ``Batch.step`` of the
-running lanes (on ``nthread`` threads, default 2) and one call of a compiled kernel (the
-plant's fault checks, lambda and the violation of the step just taken, the next period's
-disturbance); per env step the observation, the reward and ``info`` are numpy expressions over
-the N lanes, the same code as the single environment's (:meth:`Features.stacked
+with the same keywords) in one call. The lanes are split into ``nthread`` groups (default 2,
+the project's 2 cores), each a one-thread ``mujoco.batch.Batch`` stepped by its own loop in a
+thread of its own, as :mod:`afc_mj.run.batched` runs its lanes; per control period a group makes
+one ``Batch.step`` of its running lanes and one call of a compiled kernel (the plant's fault
+checks, lambda and the violation of the step just taken, the next period's disturbance), and
+the groups meet once per env step. Per env step the observation, the reward and ``info`` are
+numpy expressions over the N lanes, the same code as the single environment's (:meth:`Features.stacked
 <afc_mj.envs.learning.Features.stacked>`, :meth:`LearningEnv.pay
 <afc_mj.envs.learning.LearningEnv.pay>`).
 
@@ -60,6 +62,7 @@ from __future__ import annotations
 import copy
 import math
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
@@ -197,6 +200,19 @@ def lean_model(plant) -> tuple[mujoco.MjModel, int]:
     return lean, len(drop)
 
 
+class _Group:
+    """Consecutive lanes ``[lo, hi)`` on one one-thread ``Batch``, with its bound fields."""
+
+    def __init__(self, batch: mjbatch.Batch, lo: int, hi: int):
+        self.batch, self.lo, self.hi, self.n = batch, lo, hi, hi - lo
+        self.state, self.warning = batch.state, batch.warning
+        self.qpos, self.qvel, self.ctrl = batch.bind("qpos"), batch.bind("qvel"), batch.bind("ctrl")
+        self.qfrc_c, self.ten_J = batch.bind("qfrc_constraint"), batch.bind("ten_J")
+        self.ten_len, self.nefc = batch.bind("ten_length"), batch.bind("nefc")
+        self.physics = 0  # control periods simulated
+        self.errors: dict[int, str] = {}  # MuJoCo's message per lane it raised in
+
+
 def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = NTHREAD,
                max_episode_steps: int | None = None, **kwargs) -> VectorEnv:
     """The ``vector_entry_point`` of the ``-v1`` ids: a :class:`VectorLearningEnv` of
@@ -278,19 +294,18 @@ class VectorLearningEnv(VectorEnv):
         self.features = env.features
         self.layout = env.layout
         # The batch steps the template's model as its reset left it (the equality's target in
-        # eq_data), lean (lean_model); the lanes differ only in their state. ``batch``: the
-        # lanes' mujoco.batch.Batch, whose state rows are the lanes' states.
+        # eq_data), lean (lean_model); the lanes differ only in their state. ``nthread`` groups
+        # of consecutive lanes, each a one-thread Batch stepped by its own loop in a thread of
+        # its own (Batch.step and the kernel release the GIL), meet once per env step.
         m = plant.model
         lean, self.dropped_geoms = lean_model(plant)
-        self.batch = self._batch = mjbatch.Batch(lean, N, min(int(nthread), N))
-        b = self._batch
-        self.nthread = b.nthread
-        self._state = b.state
-        self._warning = b.warning
-        self._qpos, self._qvel = b.bind("qpos"), b.bind("qvel")
-        self._ctrl = b.bind("ctrl")
-        self._qfrc_c, self._ten_J = b.bind("qfrc_constraint"), b.bind("ten_J")
-        self._ten_len, self._nefc = b.bind("ten_length"), b.bind("nefc")
+        self.nthread = min(int(nthread), N)
+        bounds = np.linspace(0, N, self.nthread + 1).round().astype(int)
+        self._groups = [_Group(mjbatch.Batch(lean, int(hi - lo), 1), int(lo), int(hi))
+                        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+        self._pool = (ThreadPoolExecutor(self.nthread, thread_name_prefix="afc-vector")
+                      if self.nthread > 1 else None)
+        b = self._groups[0].batch
 
         def off(name):  # a state component's offset in a row
             return (b.bind(name).ctypes.data - b.state.ctypes.data) // b.state.itemsize
@@ -332,7 +347,19 @@ class VectorLearningEnv(VectorEnv):
         self._obs = np.zeros((N, env.features.size), dtype=np.float32)
         self._state_row = np.empty(mujoco.mj_stateSize(m, _INTEGRATION))
         self._started = False
-        self.physics_steps = 0  # control periods stepped, summed over lanes (for benchmarks)
+
+    @property
+    def physics_steps(self) -> int:
+        """Control periods simulated so far, summed over the lanes (for benchmarks)."""
+        return sum(g.physics for g in self._groups)
+
+    def batch_of(self, lane: int) -> tuple[mjbatch.Batch, int]:
+        """The ``mujoco.batch.Batch`` that steps ``lane`` and its row there (to read or edit the
+        lane's state between steps: ``batch.bind("qvel")[row]``)."""
+        for g in self._groups:
+            if g.lo <= lane < g.hi:
+                return g.batch, lane - g.lo
+        raise IndexError(f"lane {lane} of {self.num_envs}")
 
     # --- gymnasium API -----------------------------------------------------------------
 
@@ -371,39 +398,25 @@ class VectorLearningEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = self._action(actions)
-        N = self.num_envs
         resetting = np.flatnonzero(self._autoreset)
         stepping = ~self._autoreset
-        run = self._run
-        run[:] = stepping
+        self._run[:] = stepping
         self._fault[stepping] = 0
         self._last_action[stepping] = a[stepping]
         tau = a * self.action_scale
-        rows = np.flatnonzero(stepping)
-        self._ctrl[np.ix_(rows, self._act)] = tau[rows]
-        self._kernel(False, True)
-        ids = None if run.all() else rows.astype(np.int32)
-        for p in range(self.frame_skip):
-            if ids is not None and ids.size == 0:
-                break
-            try:
-                self._batch.step(ids, nstep=self.substeps)
-            except mjbatch.SimulationError as err:
-                for i in np.asarray(err.ids, dtype=int):
-                    run[i] = False
-                    self._fault[i] = (MUJOCO_ERROR, 0, 0)
-                    self._ksteps[i] += 1
-                    self._lam[i] = self._viol[i] = np.nan
-                self.physics_steps += len(err.ids)
-                ids = np.flatnonzero(run).astype(np.int32)
-            n_run = N if ids is None else len(ids)
-            self.physics_steps += n_run
-            if self._kernel(True, p < self.frame_skip - 1):
-                ids = np.flatnonzero(run).astype(np.int32)
+        for g in self._groups:
+            rows = np.flatnonzero(stepping[g.lo:g.hi])
+            g.ctrl[np.ix_(rows, self._act)] = tau[g.lo + rows]
+        if self._pool is None:
+            self._simulate(self._groups[0])
+        else:
+            for fut in [self._pool.submit(self._simulate, g) for g in self._groups]:
+                fut.result()
         self._steps[stepping] += 1
         faulted = stepping & (self._fault[:, 0] != RUNNING)
         t = self._ksteps * self.dt
-        q, qd = self._qpos[:, self._qadr], self._qvel[:, self._cfg["vadr"]]
+        qpos, qvel = self._stacked("qpos"), self._stacked("qvel")
+        q, qd = qpos[:, self._qadr], qvel[:, self._cfg["vadr"]]
         q_ref, qd_ref = self._q_ref[self._ksteps], self._qd_ref[self._ksteps]
         e = q[:, self._free] - q_ref
         with np.errstate(invalid="ignore"):
@@ -422,19 +435,53 @@ class VectorLearningEnv(VectorEnv):
                 self._gather(infos, resetting, info))
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.batch = self._batch = None
+        if self._pool is not None:
+            self._pool.shutdown()
+        self._groups = []
         self._env.close()
 
     # --- pieces ----------------------------------------------------------------------
 
-    def _kernel(self, measure: bool, apply: bool) -> int:
-        c = self._cfg
-        return _period(measure, apply, self._run, self._ksteps, self._fault, self._state,
-                       self._warning, self._warn0, c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"],
-                       c["nv"], self._nefc, self._qfrc_c, self._ten_J, self._ten_len, c["tendon"],
-                       c["rowadr"], c["nnz"], c["colind"], c["lsq"], c["target"], c["len0"],
-                       c["eqd0"], self._lam, self._viol, c["qfrc0"], c["vadr"], self._dist,
-                       self._dist_idx)
+    def _simulate(self, g: _Group) -> None:
+        """The ``frame_skip`` control periods of group ``g``'s running lanes: per period one
+        ``Batch.step`` and one kernel call (:func:`_period`)."""
+        run = self._run[g.lo:g.hi]
+        if not run.any():
+            return
+        self._kernel(g, False, True)
+        ids = None if run.all() else np.flatnonzero(run).astype(np.int32)
+        for p in range(self.frame_skip):
+            if ids is not None and ids.size == 0:
+                break
+            try:
+                g.batch.step(ids, nstep=self.substeps)
+            except mjbatch.SimulationError as err:
+                for r in np.asarray(err.ids, dtype=int):
+                    i = g.lo + r
+                    run[r] = False
+                    self._fault[i] = (MUJOCO_ERROR, 0, 0)
+                    self._ksteps[i] += 1
+                    self._lam[i] = self._viol[i] = np.nan
+                    g.errors[i] = g.batch.error(int(r))
+                g.physics += len(err.ids)
+                ids = np.flatnonzero(run).astype(np.int32)
+            g.physics += g.n if ids is None else len(ids)
+            if self._kernel(g, True, p < self.frame_skip - 1):
+                ids = np.flatnonzero(run).astype(np.int32)
+
+    def _kernel(self, g: _Group, measure: bool, apply: bool) -> int:
+        c, sl = self._cfg, slice(g.lo, g.hi)
+        return _period(measure, apply, self._run[sl], self._ksteps[sl], self._fault[sl], g.state,
+                       g.warning, self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"],
+                       c["nv"], g.nefc, g.qfrc_c, g.ten_J, g.ten_len, c["tendon"], c["rowadr"],
+                       c["nnz"], c["colind"], c["lsq"], c["target"], c["len0"], c["eqd0"],
+                       self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"], self._dist,
+                       self._dist_idx[sl])
+
+    def _stacked(self, name: str) -> np.ndarray:
+        """A bound field of every lane, ``(N, ...)``."""
+        parts = [getattr(g, name) for g in self._groups]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def _action(self, actions) -> np.ndarray:
         """The actions ``(N, n_act)`` as float64, clipped to [-1, 1] as the single environment
@@ -473,9 +520,10 @@ class VectorLearningEnv(VectorEnv):
             obs, info = env.reset(seed=seed, options=options)
             self._rngs[i] = env.np_random
             mujoco.mj_getState(env.plant.model, d, self._state_row, _INTEGRATION)
-            self._state[i] = self._state_row
-            self._warning[i, :, 0] = d.warning.lastinfo
-            self._warning[i, :, 1] = d.warning.number
+            batch, r = self.batch_of(int(i))
+            batch.state[r] = self._state_row
+            batch.warning[r, :, 0] = d.warning.lastinfo
+            batch.warning[r, :, 1] = d.warning.number
             self._warn0[i] = d.warning.number[list(BAD_WARNINGS)]
             self._dist_idx[i] = self._disturbance(env.task_spec.disturbance)
             self._ksteps[i] = self._steps[i] = 0
@@ -511,8 +559,9 @@ class VectorLearningEnv(VectorEnv):
         code, arg, _ = (int(x) for x in self._fault[i])
         t = int(self._ksteps[i]) * self.dt - self.dt  # the plant's time - control_dt
         if code == MUJOCO_ERROR:
+            errors = {k: v for g in self._groups for k, v in g.errors.items()}
             return {"cause": "mujoco_error", "t": t,
-                    "detail": self._batch.error(i) or "MuJoCo raised an error"}
+                    "detail": errors.get(i) or "MuJoCo raised an error"}
         if code == WARNING:
             w = BAD_WARNINGS[arg]
             return {"cause": "mujoco_warning", "t": t,
