@@ -52,10 +52,16 @@ BOUNDS = {"arm_circle": 0.8, "wheel": 1.0 + 1e-9, "three_link_arm": 0.1, "diff_d
           "panda_wipe": 0.7}
 
 
+# Bundled plants README's MyPD does not drive: a mobile plant takes one command per actuated
+# coordinate zeta (wheels and arm), and MyPD returns a force on every joint or on the free
+# coordinates only; tests/test_mobile_manipulator.py runs its laws.
+NOT_FOR_MYPD = {"mobile_manipulator"}
+
+
 def test_every_bundled_plant_is_covered():
     from afc_mj.physics.mjcf import bundled_plants
 
-    assert set(bundled_plants()) == set(BOUNDS)
+    assert set(bundled_plants()) == set(BOUNDS) | NOT_FOR_MYPD
 
 
 @pytest.mark.parametrize("plant_name", list(BOUNDS))

@@ -28,9 +28,11 @@ TOL = 1e-9
 def test_every_bundled_plant_has_a_geometry_test():
     # The module's claim "on every bundled plant": a new bundled plant needs its oracle here
     # (arm_ring, the unilateral ring of the suite, has its own: tests/test_arm_ring.py; the
-    # Panda's J and L against finite differences are in tests/test_panda_wipe.py).
+    # Panda's J and L against finite differences are in tests/test_panda_wipe.py; the mobile
+    # manipulator's J_h, R and L against finite differences and diff_drive's R in
+    # tests/test_mobile_manipulator.py).
     assert set(bundled_plants()) == {"arm_circle", "wheel", "three_link_arm", "diff_drive", "arm_ring",
-                                     "panda_wipe"}
+                                     "panda_wipe", "mobile_manipulator"}
 
 
 def test_holonomic_L_is_the_implicit_function_derivative():

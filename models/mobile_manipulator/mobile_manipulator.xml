@@ -133,9 +133,10 @@
             <body name="upper_arm" pos="0.12 0 0.1">
               <joint name="q_s" type="hinge" axis="0 1 0"/>
               <!-- l1 = 0.3 m, m1 = 0.4 kg: a light tube (about 1.3 kg/m, aluminium of
-                   25 mm diameter), a uniform rod: centre of mass at l1 / 2, inertia along it 1e-5 kg m^2
-                   (thin) and m1 l1^2 / 12 = 0.003 kg m^2 about the two axes across
-                   it. Light, so the wheels keep rolling within friction (README.md). -->
+                   25 mm diameter), a uniform rod: centre of mass at l1 / 2, inertia
+                   along it 1e-5 kg m^2 (thin) and m1 l1^2 / 12 = 0.003 kg m^2 about the
+                   two axes across it. Light, so the wheels keep rolling within friction
+                   (README.md). -->
               <inertial pos="0.15 0 0" mass="0.4" diaginertia="1e-5 0.003 0.003"/>
               <geom name="upper_rod" class="visual" type="capsule" fromto="0 0 0 0.3 0 0"
                     size="0.0125" rgba="0.9 0.6 0.2 1"/>
@@ -169,8 +170,10 @@
   <keyframe>
     <!-- At rest at the origin, q_s = 0; q_e = asin(0.2 / 0.3) puts the tip on the floor
          (the plant re-solves it: project_initial). z: the axle height at rest under gravity
-         with the tip on the floor, README.md ("Initial state").
-         qpos = [x, y, z, psi, theta_l, theta_r, q_s, q_e]. -->
-    <key name="initial" qpos="0 0 0.1 0 0 0 0 0.7297276562269663"/>
+         at the 0.1 ms timestep, 0.1 m minus the contact penetration 4.03e-11 m (found as
+         diff_drive.xml's: 3 s of settling with the arm held by its statics torques, the tip
+         on the floor; README.md, "Initial state"), so the run starts without a settling
+         transient. qpos = [x, y, z, psi, theta_l, theta_r, q_s, q_e]. -->
+    <key name="initial" qpos="0 0 0.09999999995969136 0 0 0 0 0.7297276562269663"/>
   </keyframe>
 </mujoco>
