@@ -4,7 +4,8 @@ For N = 1, 16, 256 lanes of ``afc_mj/ArmCircle-v1`` with uniform random actions 
 (one fixed draw per N, the same for both), this times, alternately in one process (A B A B ...,
 ``--repeats`` times), ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``
 (:class:`afc_mj.envs.vector.VectorLearningEnv`) and ``vectorization_mode="sync"`` (a
-``SyncVectorEnv`` of single ``LearningEnv``\\ s), and reports min and median of:
+``SyncVectorEnv`` of single ``LearningEnv``\\ s), and reports, over the repeats, the best
+(the shortest time), the median and the worst of:
 
 * env steps/s: lanes x ``step()`` calls per wall second. One env step is ``frame_skip`` = 10
   control periods of 1 ms (one MuJoCo step each on the arm); an autoreset step counts as a
@@ -42,7 +43,7 @@ ENV_ID = "afc_mj/ArmCircle-v1"
 GOAL = 75_000  # env steps/s at N = 256: 50 x 1 500
 LANES = (1, 16, 256)
 # (vector steps, sync steps) per timed repeat
-STEPS = {1: (600, 300), 16: (200, 30), 256: (40, 3)}
+STEPS = {1: (600, 300), 16: (300, 30), 256: (120, 3)}
 
 
 def _load() -> str:
@@ -77,6 +78,10 @@ def _summary(runs: list[dict]) -> dict:
     for key in ("env_steps_per_s", "physics_steps_per_s", "cpu_s_per_env_step"):
         v = np.array([r[key] for r in runs])
         out[key] = {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
+    # the best run: the highest rate, the least CPU
+    out["best"] = {"env_steps_per_s": out["env_steps_per_s"]["max"],
+                   "physics_steps_per_s": out["physics_steps_per_s"]["max"],
+                   "cpu_s_per_env_step": out["cpu_s_per_env_step"]["min"]}
     out["steps"] = runs[0]["steps"]
     return out
 
@@ -113,6 +118,7 @@ def main(argv=None) -> int:
         vec.close()
         sync.close()
     load_after = _load()
+    # the goal is judged on the median (the best run is printed beside it)
     best = results.get(256, {}).get("vector", {}).get("env_steps_per_s", {}).get("median")
     report = {
         "env": ENV_ID, "frame_skip": 10, "control_dt_s": 0.001, "nthread": args.nthread,
@@ -128,19 +134,19 @@ def main(argv=None) -> int:
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{ENV_ID}, random actions, {repeats} interleaved repeats, nthread {args.nthread}")
     print(f"load before: {load_before}\nload after:  {load_after}")
-    print(f"{'N':>4} {'engine':>7} {'env steps/s (min, median)':>27} {'physics steps/s (median)':>25} "
+    print(f"{'N':>4} {'engine':>7} {'env steps/s (best, median)':>28} {'physics steps/s (median)':>25} "
           f"{'CPU us/env step':>16}")
     for n, r in results.items():
         for name in ("vector", "sync"):
             s = r[name]
             e = s["env_steps_per_s"]
-            print(f"{n:>4} {name:>7} {e['min']:>13,.0f} {e['median']:>13,.0f} "
+            print(f"{n:>4} {name:>7} {e['max']:>14,.0f} {e['median']:>13,.0f} "
                   f"{s['physics_steps_per_s']['median']:>25,.0f} "
                   f"{1e6 * s['cpu_s_per_env_step']['median']:>16.1f}")
         print(f"{'':>4} {'':>7} speedup (median): {r['speedup_median']:.1f}x")
     if best is not None:
         print(f"goal {GOAL:,} env steps/s at N = 256: {'met' if best >= GOAL else 'not met'} "
-              f"({best:,.0f}, {best / 1500:.1f}x the old 1 500)")
+              f"(median {best:,.0f}, {best / 1500:.1f}x the old 1 500)")
     print(f"wrote {args.out}")
     return 0
 

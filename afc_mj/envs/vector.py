@@ -100,9 +100,10 @@ def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qp
             nv, nefc, qfrc_c, ten_J, ten_len, tendon, rowadr, nnz, colind, lsq, target, len0,
             eqd0, lam, viol, qfrc0, vadr, dist, dist_idx):
     """One control period of the running lanes (``run[i]``): with ``measure``, the step just
-    taken (``ksteps + 1``; the plant's fault checks, :func:`healthy`, then lambda and the
-    violation of the plant's one tendon row); with ``apply``, the next period's disturbance
-    into ``qfrc_applied``. A lane that faults stops (``run[i] = False``, ``fault[i] = (code,
+    taken (``ksteps + 1``; the plant's fault checks, :func:`healthy`, then, at the env step's
+    last period (not ``apply``: the only readings the observation and ``info`` show), lambda
+    and the violation of the plant's one tendon row); with ``apply``, the next period's
+    disturbance into ``qfrc_applied``. A lane that faults stops (``run[i] = False``, ``fault[i] = (code,
     arg)``, NaN readings). Returns the number of lanes that faulted."""
     nfail = 0
     for i in range(run.shape[0]):
@@ -119,7 +120,9 @@ def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qp
                 viol[i, 0] = np.nan
                 nfail += 1
                 continue
-            if nefc[i] != 1:  # rows beside the plant's: qfrc_constraint mixes them
+            if apply:  # not the env step's last period: its readings are never seen
+                pass
+            elif nefc[i] != 1:  # rows beside the plant's: qfrc_constraint mixes them
                 fault[i, 2] += 1
                 lam[i, 0] = np.nan
                 viol[i, 0] = np.nan
