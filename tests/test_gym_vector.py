@@ -294,3 +294,52 @@ def test_the_lean_model_keeps_every_geom_that_weighs(tmp_path):
     plant = build_plant(dataclasses.replace(spec, mjcf=heavy))
     lean, dropped = lean_model(plant)
     assert dropped == 0 and lean.ngeom == plant.model.ngeom
+
+
+@pytest.mark.parametrize("env_id", ["afc_mj/Wheel-v1", "afc_mj/DiffDrive-v1"])
+def test_rolling_plants_are_batched_and_equal_single_envs(env_id):
+    """The rolling plants read their contacts from sensors on the batch's model copy: the same
+    observations, rewards, endings and lambda bit for bit; the slip (constraint_violation) to
+    1e-18 m/s (the plant sums the diff-drive robot's 5 coordinates through numpy's BLAS, in
+    another order)."""
+    vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", duration=0.3)
+    ref = gym.make_vec(env_id, num_envs=3, vectorization_mode="sync", duration=0.3)
+    assert vec.unwrapped.engine == "batch"
+    np.testing.assert_array_equal(vec.reset(seed=3)[0], ref.reset(seed=3)[0])
+    a = np.random.default_rng(0).uniform(-1, 1, (45, 3, 2)).astype(np.float32)
+    ends = 0
+    for k in range(45):
+        o, r, te, tr, info = vec.step(a[k])
+        o1, r1, te1, tr1, info1 = ref.step(a[k])
+        for x, y in ((o, o1), (r, r1), (te, te1), (tr, tr1)):
+            np.testing.assert_array_equal(x, y, err_msg=f"step {k}")
+        stepped = info["t"] != 0
+        np.testing.assert_array_equal(info["lambda"][stepped], info1["lambda"][stepped])
+        np.testing.assert_allclose(info["constraint_violation"][stepped],
+                                   info1["constraint_violation"][stepped], rtol=0, atol=1e-18)
+        ends += int(te.sum() + tr.sum())
+    assert ends >= 3  # truncations at 30 steps, and the autoresets after them
+
+
+def test_a_lost_contact_terminates_as_the_single_env():
+    """The wheel thrown upwards (z velocity 50 m/s in lane 1) loses its contact: lost_contact,
+    with the single env's time and detail, lambda and slip of the lost pair 0."""
+    vec = gym.make_vec("afc_mj/Wheel-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    ref = [gym.make("afc_mj/Wheel-v1") for _ in range(2)]
+    vec.reset(seed=4)
+    for i, e in enumerate(ref):
+        e.reset(seed=4 + i)
+    dof = int(ref[1].unwrapped.plant.model.joint("z").dofadr[0])
+    batch, row = vec.unwrapped.batch_of(1)
+    batch.bind("qvel")[row, dof] = 50.0
+    ref[1].unwrapped.plant.data.qvel[dof] = 50.0
+    a = np.zeros((2, 2), np.float32)
+    o, r, te, tr, info = vec.step(a)
+    outs = [e.step(a[i]) for i, e in enumerate(ref)]
+    np.testing.assert_array_equal(te, [False, True])
+    np.testing.assert_array_equal(o, np.stack([x[0] for x in outs]))
+    np.testing.assert_array_equal(r, [x[1] for x in outs])
+    assert info["fault"][0] is None and info["fault"][1] == outs[1][4]["fault"]
+    assert info["fault"][1]["cause"] == "lost_contact"
+    np.testing.assert_array_equal(info["lambda"][1], outs[1][4]["lambda"])
+    assert info["constraint_violation"][1] == outs[1][4]["constraint_violation"]

@@ -48,11 +48,14 @@ a few ulps. ``tests/test_gym_vector.py`` checks all of it against single environ
 capsules: about a fifth of its MuJoCo step), used only when every field the dynamics read is
 the plant's bit for bit; the state is the same, so the comparison above holds for it.
 
-**Engines**: holonomic plants whose lambda the batch can read (one one-object tendon equality,
-MuJoCo's only constraint row: :func:`afc_mj.run.batched.unbatchable`) with nominal geometry,
-``B = I`` and a fixed surface are batched (``env.engine == "batch"``): the arm
-(``ArmCircle-v1``). The others (the three-link arm's measured geometry and its
-``singular_partition`` fault, the rolling plants' contacts, ``render_mode``) fall back to a
+**Engines**: batched (``env.engine == "batch"``) are the holonomic plants whose lambda the batch
+can read (one one-object tendon equality, MuJoCo's only constraint row:
+:func:`afc_mj.run.batched.unbatchable`) with nominal geometry, ``B = I`` and a fixed surface
+(the arm, ``ArmCircle-v1``), and the rolling plants (``Wheel-v1``, ``DiffDrive-v1``), whose
+contacts come from a contact sensor per pair on the batch's model copy (lambda bit for bit; the
+slip, ``constraint_violation``, to ~1e-19 m/s on the diff-drive robot, whose plant sums it
+through numpy's BLAS in another order). The others (the three-link arm's measured geometry and
+its ``singular_partition`` fault, ``render_mode``) fall back to a
 :class:`~gymnasium.vector.SyncVectorEnv` of single environments with a one-line warning
 (``env.engine == "sync"``, ``env.engine_reason`` says why).
 """
@@ -76,8 +79,8 @@ from numba import njit, vectorize
 
 from ..physics.mjcf import plant_mjspec
 from ..physics.mjplant import BAD_WARNINGS
-from ..physics.readers import tendon_force
-from ..run.batch_kernels import RUNNING, WARNING, healthy
+from ..physics.readers import contact_reading, tendon_force
+from ..run.batch_kernels import LOST_CONTACT, RUNNING, WARNING, healthy
 from ..run.batched import unbatchable
 from ..tasks import Task
 from .learning import LearningEnv, learning_env
@@ -138,14 +141,87 @@ def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qp
     return nfail
 
 
+@njit(nogil=True)
+def _rolling_period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qpos0, nq,
+                    qvel0, nv, sensordata, sens_adr, cdof, subcom, root, chain, qd_start, lam,
+                    slip, qfrc0, vadr, dist, dist_idx):
+    """:func:`_period` of a rolling plant: the fault checks, then every pair's contact from its
+    sensor (:func:`contact_reading`: lambda, and the slip with the start-of-step velocities
+    ``qd_start``; a pair that stops touching faults, ``lost_contact`` with the last such pair,
+    as the plant); with ``apply``, the start-of-step velocities and the next period's
+    disturbance."""
+    nfail = 0
+    out = np.empty(6)
+    npairs = sens_adr.shape[0]
+    for i in range(run.shape[0]):
+        if not run[i]:
+            continue
+        if measure:
+            ksteps[i] += 1
+            code, arg = healthy(state[i], qpos0, nq, qvel0, nv, warn[i], warn_ids, warn0[i])
+            if code != RUNNING:
+                fault[i, 0] = code
+                fault[i, 1] = arg
+                run[i] = False
+                for j in range(lam.shape[1]):
+                    lam[i, j] = np.nan
+                    slip[i, j] = np.nan
+                nfail += 1
+                continue
+            lost = -1
+            for j in range(npairs):
+                if not contact_reading(sensordata[i], sens_adr[j], 1.0, cdof[i], subcom[i],
+                                       root[j], chain[j], vadr, qd_start[i], out):
+                    lost = j
+                lam[i, 2 * j] = out[0]
+                lam[i, 2 * j + 1] = out[1]
+                slip[i, 2 * j] = out[3]
+                slip[i, 2 * j + 1] = out[4]
+            if lost >= 0:
+                fault[i, 0] = LOST_CONTACT
+                fault[i, 1] = lost
+                run[i] = False
+                nfail += 1
+                continue
+        if apply:
+            k = ksteps[i]
+            for c in range(vadr.shape[0]):
+                qd_start[i, c] = state[i, qvel0 + vadr[c]]
+                state[i, qfrc0 + vadr[c]] = dist[dist_idx[i], k, c]
+    return nfail
+
+
+def _contact_constants(plant, model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Per rolling pair: its sensor's address in ``sensordata``, the wheel's root body (for
+    ``subtree_com``) and which plant coordinates move the wheel (the dofs of its body chain), as
+    :mod:`afc_mj.run.batched` reads them."""
+    adr, roots, chains = [], [], []
+    for k, (a, _) in enumerate(plant.spec.rolling.contacts):
+        adr.append(int(model.sensor_adr[model.sensor(f"{SENSOR_PREFIX}{k}").id]))
+        body = int(model.geom_bodyid[model.geom(a).id])
+        roots.append(int(model.body_rootid[body]))
+        while body and not model.body_dofnum[body]:
+            body = int(model.body_parentid[body])
+        dofs = set()
+        if body:
+            j = int(model.body_dofadr[body] + model.body_dofnum[body] - 1)
+            while j >= 0:
+                dofs.add(j)
+                j = int(model.dof_parentid[j])
+        chains.append([1 if int(v) in dofs else 0 for v in plant.vadr])
+    return {"sens_adr": np.array(adr, dtype=np.int64), "root": np.array(roots, dtype=np.int64),
+            "chain": np.array(chains, dtype=np.int64)}
+
+
 def why_not_batched(env: LearningEnv) -> str | None:
     """Why :class:`VectorLearningEnv` cannot batch this (reset) environment, or None."""
     plant = env.plant
     if env.render_mode is not None:
         return "render_mode is set (the batch does not render)"
-    if plant.spec.kind != "holonomic":
-        return (f"{plant.spec.kind} plant: its contacts' readings (lost contact, slip) are not "
-                "batched yet")
+    if plant.spec.kind == "nonholonomic":
+        if any(i is None for i in plant.contact_indices()):
+            return "a rolling pair does not touch at the initial state"
+        return None
     reason = unbatchable(plant)
     if reason is not None:
         return reason
@@ -159,59 +235,90 @@ def why_not_batched(env: LearningEnv) -> str | None:
     return None
 
 
-# Model fields that may differ between the plant's model and the lean copy the batch steps
+# Model fields that may differ between the plant's model and the copy the batch steps
 # (lean_model): the removed geoms' own fields, the names' addresses, the bodies' geom ranges and
 # bounding volumes, and dof_length, which only sleeping reads (lean_model requires it disabled).
+# Sensor fields are compared on the plant's own sensors (the copy's contact sensors follow).
 _LEAN_FIELDS = ("geom_", "name_", "names", "bvh_", "_sizes", "body_geomadr", "body_geomnum",
                 "body_bvhadr", "body_bvhnum", "dof_length")
+SENSOR_PREFIX = "afc_vector_contact_"
+_CONTACT_BITS = 123  # found force dist pos normal tangent (mjtConDataField bits)
 
 
 def lean_model(plant) -> tuple[mujoco.MjModel, int]:
-    """The model the batch steps, and how many geoms it dropped: the plant's model without the
-    geoms that can never collide (``contype = conaffinity = 0``: the arm's 72 drawn chords of
-    the circle, its backdrop, its links' capsules), whose poses MuJoCo would otherwise compute
-    in every step (about a fifth of the arm's step). It is used only if it equals the plant's
-    model in every field but :data:`_LEAN_FIELDS` (masses, inertias and everything
-    ``mj_setConst`` derives from them, bit for bit) and no fluid forces or sleeping read the
-    geoms; else the plant's model itself (a copy) and 0."""
+    """The model the batch steps, and how many geoms it dropped.
+
+    The plant's model without the geoms that can never collide (``contype = conaffinity =
+    0``: the arm's 72 drawn chords of the circle, its backdrop, its links' capsules), whose
+    poses MuJoCo would otherwise compute in every step (about a fifth of the arm's step), and,
+    for a rolling plant, with a MuJoCo contact sensor per pair (``found force dist pos normal
+    tangent``, geom1 the wheel), as :mod:`afc_mj.run.batched` reads the contacts. The copy is
+    used only if it equals the plant's model in every field but :data:`_LEAN_FIELDS` (masses,
+    inertias and everything ``mj_setConst`` derives from them, bit for bit) and no fluid forces
+    or sleeping read the geoms; else the copy keeps every geom (0 dropped), and a holonomic
+    plant's is its own model. ValueError when a rolling plant's copy cannot be made equal."""
     m = plant.model
     opt = m.opt
-    if (plant.spec.scale or opt.density or opt.viscosity
-            or opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)):
-        return copy.copy(m), 0
-    try:
-        spec = plant_mjspec(plant.spec)[0]
-        drop = [g for g in spec.geoms if g.contype == 0 and g.conaffinity == 0]
-        for g in drop:
-            spec.delete(g)
-        lean = spec.compile() if drop else None
-    except (ValueError, mujoco.FatalError):  # something refers to a dropped geom
-        lean = None
-    if lean is None or lean.eq_data.shape != m.eq_data.shape:
-        return copy.copy(m), 0
-    lean.eq_data[:] = m.eq_data  # the plant's targets (written at reset)
+    rolling = plant.spec.kind == "nonholonomic"
+    lean_ok = not (plant.spec.scale or opt.density or opt.viscosity
+                   or opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP))
+    for lean in (True, False)[0 if lean_ok else 1:]:
+        if not lean and not rolling:
+            break
+        try:
+            spec = plant_mjspec(plant.spec)[0]
+            drop = [g for g in spec.geoms if g.contype == 0 and g.conaffinity == 0] if lean else []
+            if lean and not drop and not rolling:
+                break
+            for g in drop:
+                spec.delete(g)
+            if rolling:
+                for k, (a, b) in enumerate(plant.spec.rolling.contacts):
+                    spec.add_sensor(name=f"{SENSOR_PREFIX}{k}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                    objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=a,
+                                    reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=b,
+                                    intprm=[_CONTACT_BITS, 0, 1])
+            copied = spec.compile()
+        except (ValueError, mujoco.FatalError):  # something refers to a dropped geom
+            continue
+        if _same_dynamics(m, copied):
+            return copied, len(drop)
+    if rolling:
+        raise ValueError("the model with contact sensors differs from the plant's")
+    return copy.copy(m), 0
+
+
+def _same_dynamics(m: mujoco.MjModel, copied: mujoco.MjModel) -> bool:
+    """Whether ``copied`` (its ``eq_data`` set to ``m``'s) equals ``m`` but in
+    :data:`_LEAN_FIELDS` and in sensors after ``m``'s."""
+    if copied.eq_data.shape != m.eq_data.shape:
+        return False
+    copied.eq_data[:] = m.eq_data  # the plant's targets (written at reset)
     for name in dir(m):
         a = getattr(m, name, None)
         if not isinstance(a, np.ndarray) or name.startswith(_LEAN_FIELDS):
             continue
-        b = getattr(lean, name, None)
+        b = getattr(copied, name, None)
+        if isinstance(b, np.ndarray) and name.startswith("sensor_"):
+            b = b[:len(a)]
         if not isinstance(b, np.ndarray) or a.shape != b.shape or a.tobytes() != b.tobytes():
-            return copy.copy(m), 0
-    for name in ("meaninertia", "meanmass"):
-        if getattr(m.stat, name) != getattr(lean.stat, name):
-            return copy.copy(m), 0
-    return lean, len(drop)
+            return False
+    return all(getattr(m.stat, k) == getattr(copied.stat, k) for k in ("meaninertia", "meanmass"))
 
 
 class _Group:
     """Consecutive lanes ``[lo, hi)`` on one one-thread ``Batch``, with its bound fields."""
 
-    def __init__(self, batch: mjbatch.Batch, lo: int, hi: int):
+    def __init__(self, batch: mjbatch.Batch, lo: int, hi: int, rolling: bool):
         self.batch, self.lo, self.hi, self.n = batch, lo, hi, hi - lo
         self.state, self.warning = batch.state, batch.warning
         self.qpos, self.qvel, self.ctrl = batch.bind("qpos"), batch.bind("qvel"), batch.bind("ctrl")
-        self.qfrc_c, self.ten_J = batch.bind("qfrc_constraint"), batch.bind("ten_J")
-        self.ten_len, self.nefc = batch.bind("ten_length"), batch.bind("nefc")
+        if rolling:
+            self.sensordata, self.cdof = batch.bind("sensordata"), batch.bind("cdof")
+            self.subcom = batch.bind("subtree_com")
+        else:
+            self.qfrc_c, self.ten_J = batch.bind("qfrc_constraint"), batch.bind("ten_J")
+            self.ten_len, self.nefc = batch.bind("ten_length"), batch.bind("nefc")
         self.physics = 0  # control periods simulated
         self.errors: dict[int, str] = {}  # MuJoCo's message per lane it raised in
 
@@ -228,8 +335,11 @@ def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = N
     probe.reset(seed=0)
     reason = why_not_batched(probe)
     if reason is None:
-        return VectorLearningEnv(probe, num_envs, nthread=nthread,
-                                 max_episode_steps=max_episode_steps)
+        try:
+            return VectorLearningEnv(probe, num_envs, nthread=nthread,
+                                     max_episode_steps=max_episode_steps)
+        except _Unbatchable as err:
+            reason = str(err)
     probe.close()
     warnings.warn(f"afc_mj vector env: {plant}: not batched ({reason}); stepping "
                   f"{num_envs} single environments in a SyncVectorEnv", stacklevel=2)
@@ -241,6 +351,10 @@ def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = N
     env = SyncVectorEnv([make for _ in range(num_envs)])
     env.engine, env.engine_reason = "sync", reason
     return env
+
+
+class _Unbatchable(ValueError):
+    """The environment cannot be batched (the message says why)."""
 
 
 def _check_num_envs(num_envs) -> None:
@@ -280,7 +394,7 @@ class VectorLearningEnv(VectorEnv):
                              f"{max_episode_steps!r}")
         reason = why_not_batched(env)
         if reason is not None:
-            raise ValueError(f"VectorLearningEnv: cannot batch {env.plant_spec.name!r}: {reason}")
+            raise _Unbatchable(reason)
         self._env = env
         N = self.num_envs = int(num_envs)
         self.single_observation_space = env.observation_space
@@ -301,10 +415,14 @@ class VectorLearningEnv(VectorEnv):
         # of consecutive lanes, each a one-thread Batch stepped by its own loop in a thread of
         # its own (Batch.step and the kernel release the GIL), meet once per env step.
         m = plant.model
-        lean, self.dropped_geoms = lean_model(plant)
+        try:
+            lean, self.dropped_geoms = lean_model(plant)
+        except ValueError as err:
+            raise _Unbatchable(str(err)) from None
         self.nthread = min(int(nthread), N)
         bounds = np.linspace(0, N, self.nthread + 1).round().astype(int)
-        self._groups = [_Group(mjbatch.Batch(lean, int(hi - lo), 1), int(lo), int(hi))
+        self.rolling = plant.spec.kind == "nonholonomic"
+        self._groups = [_Group(mjbatch.Batch(lean, int(hi - lo), 1), int(lo), int(hi), self.rolling)
                         for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
         self._pool = (ThreadPoolExecutor(self.nthread, thread_name_prefix="afc-vector")
                       if self.nthread > 1 else None)
@@ -313,16 +431,21 @@ class VectorLearningEnv(VectorEnv):
         def off(name):  # a state component's offset in a row
             return (b.bind(name).ctypes.data - b.state.ctypes.data) // b.state.itemsize
 
-        e = plant.eq_ids[0]
-        tendon = int(m.eq_obj1id[e])
         self._cfg = dict(
             warn_ids=np.array(BAD_WARNINGS, dtype=np.int64), qpos0=off("qpos"), nq=m.nq,
-            qvel0=off("qvel"), nv=m.nv, tendon=tendon, rowadr=int(m.ten_J_rowadr[tendon]),
-            nnz=int(m.ten_J_rownnz[tendon]), colind=np.ascontiguousarray(m.ten_J_colind,
-                                                                           dtype=np.int64),
-            lsq=plant.spec.holonomic.units == "length_squared", target=float(plant.target(0.0)),
-            len0=float(m.tendon_length0[tendon]), eqd0=float(m.eq_data[e, 0]),
-            qfrc0=off("qfrc_applied"), vadr=np.asarray(plant.vadr, dtype=np.int64))
+            qvel0=off("qvel"), nv=m.nv, qfrc0=off("qfrc_applied"),
+            vadr=np.asarray(plant.vadr, dtype=np.int64))
+        if self.rolling:
+            self._cfg.update(_contact_constants(plant, lean))
+        else:
+            e = plant.eq_ids[0]
+            tendon = int(m.eq_obj1id[e])
+            self._cfg.update(
+                tendon=tendon, rowadr=int(m.ten_J_rowadr[tendon]), nnz=int(m.ten_J_rownnz[tendon]),
+                colind=np.ascontiguousarray(m.ten_J_colind, dtype=np.int64),
+                lsq=plant.spec.holonomic.units == "length_squared",
+                target=float(plant.target(0.0)), len0=float(m.tendon_length0[tendon]),
+                eqd0=float(m.eq_data[e, 0]))
         self._qadr, self._act = np.asarray(plant.qadr), np.asarray(plant.actuator_ids)
         self._free = env.features.free
         # Signals of every control step k of an episode (t = k dt), by the task's own functions.
@@ -343,8 +466,11 @@ class VectorLearningEnv(VectorEnv):
         self._fault = np.zeros((N, 3), dtype=np.int64)
         self._warn0 = np.zeros((N, len(BAD_WARNINGS)), dtype=np.int64)
         self._dist_idx = np.zeros(N, dtype=np.int64)
-        self._lam = np.full((N, 1), np.nan)
-        self._viol = np.full((N, 1), np.nan)
+        m_rows = plant.n_rows
+        self._lam = np.full((N, m_rows), np.nan)
+        # the violation of the holonomic row, or the slip (world x, y) of each rolling pair
+        self._viol = np.full((N, m_rows), np.nan)
+        self._qd_start = np.zeros((N, len(plant.vadr)))
         self._last_action = np.zeros((N, len(self.action_scale)))
         self._autoreset = np.zeros(N, dtype=np.bool_)
         self._obs = np.zeros((N, env.features.size), dtype=np.float32)
@@ -474,6 +600,13 @@ class VectorLearningEnv(VectorEnv):
 
     def _kernel(self, g: _Group, measure: bool, apply: bool) -> int:
         c, sl = self._cfg, slice(g.lo, g.hi)
+        if self.rolling:
+            return _rolling_period(
+                measure, apply, self._run[sl], self._ksteps[sl], self._fault[sl], g.state,
+                g.warning, self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"], c["nv"],
+                g.sensordata, c["sens_adr"], g.cdof, g.subcom, c["root"], c["chain"],
+                self._qd_start[sl], self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"],
+                self._dist, self._dist_idx[sl])
         return _period(measure, apply, self._run[sl], self._ksteps[sl], self._fault[sl], g.state,
                        g.warning, self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"],
                        c["nv"], g.nefc, g.qfrc_c, g.ten_J, g.ten_len, c["tendon"], c["rowadr"],
@@ -570,6 +703,10 @@ class VectorLearningEnv(VectorEnv):
             return {"cause": "mujoco_warning", "t": t,
                     "detail": f"MuJoCo rejected the state or controls ({mujoco.mjtWarning(w).name}: "
                               "it would reset or zero them)"}
+        if code == LOST_CONTACT:
+            a, b = self._env.plant_spec.rolling.contacts[arg]
+            return {"cause": "lost_contact", "t": t,
+                    "detail": f"geoms {a!r} and {b!r} are not in contact"}
         return {"cause": "nonfinite_state", "t": t, "detail": "qpos or qvel is not finite"}
 
     def _gather(self, infos: list[dict], lanes, step_info: dict | None) -> dict:
