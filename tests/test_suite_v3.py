@@ -93,3 +93,17 @@ def test_panda_saturation_binds_and_leaves_the_gravity_load():
     pd = ev.simulate_run(pd_job.plant, pd_job.task, pd_job.controller)
     window = pd["t"] >= pd["t"][-1] - cell["window"]
     assert abs(pd["tau"][window, 1]).max() == pytest.approx(limit[1], rel=1e-12)  # binds in the window
+
+
+def test_a_suite_run_says_which_loop_ran_it():
+    """evaluate's runs are run.runs.simulate's: the recording names the loop, and a run the
+    fused loop does not take gives the reason (no silent slow path)."""
+    suite = select(load_suite("v3", quick=True), ["panda_wipe/nominal", "panda_wipe/sensor_noise"])
+    jobs, _ = ev.plan(suite, ev.parse_controller("fuzzy"))
+    by = {(suite.cells[j.cell].condition, j.label): j for j in jobs}
+    nominal = by[("nominal", "fuzzy")]
+    rec = ev.simulate_run(nominal.plant, nominal.task, nominal.controller)
+    assert rec.metadata["loop"] == "fused" and "loop_reason" not in rec.metadata
+    noisy = by[("sensor_noise", "fuzzy")]
+    rec = ev.simulate_run(noisy.plant, noisy.task, noisy.controller)
+    assert rec.metadata["loop"] == "reference" and rec.metadata["loop_reason"]

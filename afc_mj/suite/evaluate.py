@@ -48,25 +48,20 @@ import numpy as np
 
 from .. import __version__, realism
 from ..cli_args import out_path, positive_int, positive_seconds
-from ..control.build import available_laws, build_controller
+from ..control.build import available_laws
 from ..files import quiet_mujoco
 from ..physics.build import build_plant
 from ..physics.unilateral import is_unilateral
-from ..run import health, loop
+from ..run import loop
 from ..run.recording import spec_json
+from ..run.runs import RunSpec, simulate
 from ..specs.controller import ControllerSpec
 from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec, check_timestep
 from ..specs.task import NoiseSpec, SurfaceSpec, TaskSpec, check_against_plant
-from ..tasks import Task
 from . import scorecard
 from .spec import LAWS, Cell, Suite, engine_version, load_suite, select, suites_folder
 from .tuned import apply_factors, read_tuned
-
-try:  # afc_mj/run/fast.py: the built-in compiled laws in one fused kernel (same recordings)
-    from ..run.fast import fast_run as _fast_run
-except ImportError:  # pragma: no cover
-    _fast_run = None
 
 Reporter = Callable[[str], None]
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -248,7 +243,6 @@ def plan(suite: Suite, ref: ControllerRef) -> tuple[list[Job], dict[tuple[int, s
     simulation: errors name the suite file and the cell.
     """
     from ..run.output import check_size
-    from ..run.runs import RunSpec
 
     jobs, unavailable = [], {}
     built: set[str] = set()
@@ -300,30 +294,14 @@ def simulate_run(plant_spec: PlantSpec, task: TaskSpec, controller: ControllerSp
                  factory: Callable | None = None, name: str = "run"):
     """One closed-loop run, its recording (status ``failed`` at a fault, not raised).
 
-    As :func:`afc_mj.run.runs.simulate`, with the plant from
-    :func:`afc_mj.physics.build.build_plant` (so the unilateral plant runs too).
+    :func:`afc_mj.run.runs.simulate` itself: the built-in laws on the fused loop where it
+    applies, else on the reference loop (the recording's ``loop`` and ``loop_reason`` say
+    which and why), a factory's controller on the reference loop.
     """
-    check_against_plant(task, plant_spec)
-    plant = build_plant(plant_spec)
-    ctrl = (build_controller(plant, task, controller) if factory is None
-            else factory(plant, task, controller))
-    if realism.needed(task):
-        ctrl = realism.Realism(ctrl, plant, task)
-    meta = {"law": controller.law, "case": name}
     try:
-        rec = None
-        if factory is None and _fast_run is not None:
-            try:  # the fused loop: loop.run's contract at ~10x the speed, or None if unsupported
-                rec = _fast_run(plant, ctrl, Task(task), metadata=meta, name=name)
-            except loop.RunFailed:
-                raise
-            except Exception:  # noqa: BLE001 (an optimization: the reference loop decides)
-                rec = None
-        if rec is None:
-            rec = loop.run(plant, ctrl, Task(task), metadata=meta, name=name)
-    except loop.RunFailed as err:
-        rec = err.recording
-    return health.apply(rec)
+        return simulate(RunSpec(plant_spec, task, controller, "suite", name), factory=factory)
+    except loop.RunFailed as err:  # simulate applied the health flags to its recording
+        return err.recording
 
 
 def _worker_init() -> None:
@@ -446,8 +424,6 @@ def _engine_batch(batch: list[Job], timeout: float | None):
         from ..run.batched import simulate_batch
     except ImportError:
         return None
-    from ..run.runs import RunSpec
-
     quiet_mujoco()
     t0 = time.perf_counter()
     try:
