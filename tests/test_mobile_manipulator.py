@@ -336,3 +336,17 @@ def test_spec_mistakes_are_one_line_errors(tmp_path, edit, field, message):
         build_plant(load_file(path).plant)
     msg = str(err.value)
     assert "\n" not in msg and f": {field}" in msg and message in msg
+
+
+def test_initial_velocity_is_completed_on_both_constraints(plant, specs):
+    """Given [task.initial] q and qd of zeta1, the plant solves q_e onto the floor and sets
+    qd = R L_zeta zeta1d: the wheels do not slip, the tip does not leave the floor, and the
+    base moves as diff_drive's R says."""
+    task = dataclasses.replace(specs[1], initial=dataclasses.replace(
+        specs[1].initial, q=(0.0, 0.0, 0.2), qd=(1.0, 3.0, 0.5)))
+    obs = plant.reset(Task(task))
+    np.testing.assert_array_equal(obs.qd[plant.free1], [1.0, 3.0, 0.5])
+    assert np.abs(plant.rolling_jacobian() @ obs.qd).max() < 1e-12
+    assert np.abs(obs.J @ obs.qd).max() < 1e-12
+    assert obs.qd[0] == pytest.approx(R_WHEEL / 2 * 4.0) and obs.qd[2] == pytest.approx(0.5)
+    assert abs(plant.data.efc_pos[plant.efc_rows()]).max() < 1e-9
