@@ -350,3 +350,45 @@ def test_initial_velocity_is_completed_on_both_constraints(plant, specs):
     assert np.abs(obs.J @ obs.qd).max() < 1e-12
     assert obs.qd[0] == pytest.approx(R_WHEEL / 2 * 4.0) and obs.qd[2] == pytest.approx(0.5)
     assert abs(plant.data.efc_pos[plant.efc_rows()]).max() < 1e-9
+
+
+def test_the_law_is_theorem_3_1_on_zeta(plant, specs):
+    """The first step of the fuzzy law by hand, from the observation alone: J_zeta = J R,
+    L_zeta = L[zeta], xbar2 on zeta1 (16), u = Y theta - k0 E xbar2 - J_zeta^T lambda_d (no
+    lambda measured yet, theta = 0), tau = (R^T B)^-1 u = u, and the update (22) one Euler
+    step from 0: theta = -dt gamma Y^T L_zeta xbar2 (inside the bounds, nothing projects)."""
+    _, task, ctrls = specs
+    task = dataclasses.replace(task, initial=dataclasses.replace(task.initial, q=(0.1, -0.2, 0.15),
+                                                                 qd=(0.5, 0.0, -0.3)))
+    obs = plant.reset(Task(task))
+    c = ctrls[0]
+    ctrl = build_controller(plant, task, c, engine="reference")
+    ctrl.reset()
+    tau = ctrl.control(obs)
+    z = plant.zeta
+    Jz, Lz = obs.J @ obs.R, obs.L[z]
+    p, k0, dt, gamma = c.gains.p, c.gains.k0, plant.info.control_dt, c.adaptation.gamma
+    x1 = obs.q[plant.free1] - obs.q_ref
+    x2 = obs.qd[plant.free1] - obs.qd_ref + p * x1
+    E = np.zeros((4, 3))
+    E[[0, 1, 2], [0, 1, 2]] = 1.0
+    Y = ctrl.inner.approximator.regressor(obs.q[plant.free1], obs.qd[plant.free1],
+                                          obs.qdd_ref - p * (obs.qd[plant.free1] - obs.qd_ref),
+                                          obs.qd_ref - p * x1)
+    assert Y.shape[0] == 4 and np.abs(x2).max() > 0.1
+    np.testing.assert_allclose(tau, -k0 * E @ x2 - Jz.T @ np.asarray(task.lambda_d), rtol=1e-12)
+    np.testing.assert_allclose(ctrl.inner.theta, -dt * gamma * Y.T @ (Lz @ x2), rtol=1e-12,
+                               atol=1e-18)
+    assert np.abs(Lz[3] - (-Jz[0, :3] / Jz[0, 3])).max() < 1e-12  # q_e = sigma(zeta1)
+
+
+def test_fuzzy_learns_the_arm_pd_leaves(specs):
+    """Over 6 s the fuzzy law's shoulder error in the last 2 s is a tenth of PD's (PD sags
+    under the arm's gravity; the G block learns it)."""
+    plant, task, ctrls = specs
+    rms = {}
+    for law in ("pd", "fuzzy"):
+        rec = simulate(RunSpec(plant, task, dataclasses.replace(ctrls[0], law=law), "mm", law),
+                       duration=6.0)
+        rms[law] = float(np.sqrt(np.mean((rec["q"][-2000:, 5] - rec["q_ref"][-2000:, 2]) ** 2)))
+    assert rms["pd"] > 0.04 and rms["fuzzy"] < rms["pd"] / 10
