@@ -126,8 +126,8 @@ class _Singles:
     """N single environments (gymnasium.make) with NEXT_STEP autoreset, one info per lane
     (SyncVectorEnv cannot merge a fault's dict with the other lanes' None)."""
 
-    def __init__(self, n, **kw):
-        self.envs = [gym.make(ARM, **kw) for _ in range(n)]
+    def __init__(self, n, env_id=ARM, **kw):
+        self.envs = [gym.make(env_id, **kw) for _ in range(n)]
         self.auto = [False] * n
 
     def reset(self, seed):
@@ -224,16 +224,41 @@ def test_disturbance_scale_matches_the_single_env():
                         vec.unwrapped.layout["force_err"].start)
 
 
-def test_a_plant_the_batch_cannot_step_falls_back_to_sync():
-    with pytest.warns(UserWarning, match=r"three_link_arm: not batched \(measured geometry"):
-        env = gym.make_vec("afc_mj/ThreeLinkArm-v1", num_envs=2,
-                           vectorization_mode="vector_entry_point", duration=0.05)
+def test_an_env_the_batch_cannot_step_falls_back_to_sync():
+    with pytest.warns(UserWarning, match=r"arm_circle: not batched \(render_mode is set"):
+        env = _make(2, duration=0.05, render_mode="rgb_array")
     assert isinstance(env, SyncVectorEnv) and env.engine == "sync"
-    assert "measured geometry" in env.engine_reason
+    assert "render_mode" in env.engine_reason
     env.reset(seed=0)
     for _ in range(6):  # 5 steps, truncation, then the autoreset
         o, r, te, tr, _ = env.step(env.action_space.sample())
     assert o.shape == (2, env.single_observation_space.shape[0]) and not tr.any()
+
+
+def test_the_three_link_arm_faults_at_its_singular_partition_as_the_single_env():
+    """Measured geometry: the partition test of J(q) after every control period (the batch
+    stepped to mjSTAGE_VEL), its singular_partition faults mid-step with the single env's
+    time and message, lambda of the step's own J (1 ulp, as the arm's)."""
+    env_id = "afc_mj/ThreeLinkArm-v1"
+    vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", duration=0.5)
+    ref = _Singles(3, env_id, duration=0.5)
+    assert vec.unwrapped.engine == "batch" and vec.unwrapped.measured
+    np.testing.assert_array_equal(vec.reset(seed=3)[0], ref.reset(3))
+    a = np.random.default_rng(0).uniform(-1, 1, (70, 3, 3)).astype(np.float32)
+    faults = 0
+    for k in range(70):
+        o, r, te, tr, info = vec.step(a[k])
+        o1, r1, te1, tr1, infos = ref.step(a[k])
+        for x, y in ((o, o1), (te, te1), (tr, tr1)):
+            np.testing.assert_array_equal(x, y, err_msg=f"step {k}")
+        np.testing.assert_allclose(r, r1, rtol=0, atol=REWARD_TOL)
+        lam1 = np.stack([x["lambda"] for x in infos])
+        ok = np.isnan(lam1) | (np.abs(info["lambda"] - lam1) <= np.spacing(np.abs(lam1)))
+        assert ok.all(), (k, info["lambda"], lam1)
+        for i in range(3):
+            assert info["fault"][i] == infos[i]["fault"], (k, i)
+        faults += sum(f is not None and f["cause"] == "singular_partition" for f in info["fault"])
+    assert faults >= 3
 
 
 def test_bad_input_is_one_line_and_changes_nothing(tmp_path, monkeypatch):

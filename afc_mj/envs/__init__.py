@@ -24,8 +24,8 @@ seeded random starts, ``max_episode_steps`` = :data:`LEARNING_STEPS`. Their keyw
 (``frame_skip``, ``reset_noise_scale``, ``camera_name``, ``plant`` = a bundled name or a plant
 ``.toml`` path, ...) go to :func:`afc_mj.envs.learning.learning_env`.
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")`` steps N of them
-at once (:func:`afc_mj.envs.vector.vector_env`: the batched engine, or a ``SyncVectorEnv`` for
-a plant it cannot batch; ``nthread`` sets the batch's threads).
+at once (:func:`afc_mj.envs.vector.vector_env`: the batched engine for every bundled plant, or a
+``SyncVectorEnv`` for what it cannot batch; ``nthread`` sets its threads).
 """
 
 from __future__ import annotations

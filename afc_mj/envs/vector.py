@@ -48,14 +48,16 @@ a few ulps. ``tests/test_gym_vector.py`` checks all of it against single environ
 capsules: about a fifth of its MuJoCo step), used only when every field the dynamics read is
 the plant's bit for bit; the state is the same, so the comparison above holds for it.
 
-**Engines**: batched (``env.engine == "batch"``) are the holonomic plants whose lambda the batch
-can read (one one-object tendon equality, MuJoCo's only constraint row:
-:func:`afc_mj.run.batched.unbatchable`) with nominal geometry, ``B = I`` and a fixed surface
-(the arm, ``ArmCircle-v1``), and the rolling plants (``Wheel-v1``, ``DiffDrive-v1``), whose
-contacts come from a contact sensor per pair on the batch's model copy (lambda bit for bit; the
-slip, ``constraint_violation``, to ~1e-19 m/s on the diff-drive robot, whose plant sums it
-through numpy's BLAS in another order). The others (the three-link arm's measured geometry and
-its ``singular_partition`` fault, ``render_mode``) fall back to a
+**Engines**: every bundled ``-v1`` plant is batched (``env.engine == "batch"``). Holonomic
+plants, when the batch can read their lambda (one one-object tendon equality, MuJoCo's only
+constraint row: :func:`afc_mj.run.batched.unbatchable`), ``B = I`` and the surface is fixed:
+the arm (``ArmCircle-v1``), and the three-link arm (``ThreeLinkArm-v1``), whose measured
+geometry is tested after every control period as its plant does (the batch steps to
+``mjSTAGE_VEL``: ``J(q)`` of the new state, its ``singular_partition`` fault). Rolling plants
+(``Wheel-v1``, ``DiffDrive-v1``), whose contacts come from a contact sensor per pair on the
+batch's model copy (lambda bit for bit; the slip, ``constraint_violation``, to ~1e-19 m/s on
+the diff-drive robot, whose plant sums it through numpy's BLAS in another order). Anything else
+(another constraint, a moving surface, ``render_mode``) falls back to a
 :class:`~gymnasium.vector.SyncVectorEnv` of single environments with a one-line warning
 (``env.engine == "sync"``, ``env.engine_reason`` says why).
 """
@@ -77,10 +79,12 @@ from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
 from numba import njit, vectorize
 
+from ..physics.geometry import GeometryError, holonomic_L
+from ..physics.holonomic import PARTITION_COND_MAX
 from ..physics.mjcf import plant_mjspec
 from ..physics.mjplant import BAD_WARNINGS
 from ..physics.readers import contact_reading, tendon_force
-from ..run.batch_kernels import LOST_CONTACT, RUNNING, WARNING, healthy
+from ..run.batch_kernels import LOST_CONTACT, RUNNING, SINGULAR, WARNING, healthy
 from ..run.batched import unbatchable
 from ..tasks import Task
 from .learning import LearningEnv, learning_env
@@ -101,13 +105,20 @@ def _exp(x):
 @njit(nogil=True)
 def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qpos0, nq, qvel0,
             nv, nefc, qfrc_c, ten_J, ten_len, tendon, rowadr, nnz, colind, lsq, target, len0,
-            eqd0, lam, viol, qfrc0, vadr, dist, dist_idx):
-    """One control period of the running lanes (``run[i]``): with ``measure``, the step just
-    taken (``ksteps + 1``; the plant's fault checks, :func:`healthy`, then, at the env step's
-    last period (not ``apply``: the only readings the observation and ``info`` show), lambda
-    and the violation of the plant's one tendon row); with ``apply``, the next period's
-    disturbance into ``qfrc_applied``. A lane that faults stops (``run[i] = False``, ``fault[i] = (code,
-    arg)``, NaN readings). Returns the number of lanes that faulted."""
+            eqd0, lam, viol, qfrc0, vadr, dist, dist_idx, measured, J_start, len_start,
+            nefc_start, dep, cond_max):
+    """One control period of the running lanes (``run[i]``) of a holonomic plant.
+
+    With ``measure``, the step just taken (``ksteps + 1``): the plant's fault checks
+    (:func:`healthy`); with ``measured`` geometry, the partition test of ``J(q)`` at the new
+    state (the batch stepped to ``mjSTAGE_VEL``: ``ten_J`` is the new state's, the step's own is
+    ``J_start``; fault ``SINGULAR`` when ``|J_2| <= max |J| / cond_max``, as
+    :func:`afc_mj.physics.geometry.holonomic_L` for one row); then, at the env step's last
+    period (not ``apply``: the only readings the observation and ``info`` show) or a singular
+    partition, lambda and the violation of the plant's one tendon row. With ``apply``, the next
+    period's disturbance into ``qfrc_applied``. A lane that faults stops (``run[i] = False``,
+    ``fault[i] = (code, arg)``; NaN readings for the checks of :func:`healthy`). Returns the
+    number of lanes that faulted."""
     nfail = 0
     for i in range(run.shape[0]):
         if not run[i]:
@@ -123,17 +134,48 @@ def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qp
                 viol[i, 0] = np.nan
                 nfail += 1
                 continue
-            if apply:  # not the env step's last period: its readings are never seen
-                pass
-            elif nefc[i] != 1:  # rows beside the plant's: qfrc_constraint mixes them
-                fault[i, 2] += 1
-                lam[i, 0] = np.nan
-                viol[i, 0] = np.nan
-            else:
-                value = ten_len[i, tendon]
-                f = tendon_force(ten_J[i], rowadr, nnz, colind, qfrc_c[i], True)
-                lam[i, 0] = f / (2.0 * value if lsq else 1.0)
-                viol[i, 0] = value - target if lsq else (value - len0) - eqd0
+            singular = False
+            if measured:
+                s = 2.0 * ten_len[i, tendon] if lsq else 1.0
+                big = 0.0
+                j2 = 0.0
+                for c in range(vadr.shape[0]):
+                    x = 0.0
+                    for p in range(rowadr, rowadr + nnz):
+                        if colind[p] == vadr[c]:
+                            x = s * ten_J[i, p]
+                    a = abs(x)
+                    if a != a:
+                        big = a
+                    elif big == big and a > big:
+                        big = a
+                    if c == dep:
+                        j2 = x
+                sigma = abs(j2)
+                singular = not math.isfinite(sigma) or sigma <= big / cond_max
+            if not apply or singular:
+                tj = J_start[i] if measured else ten_J[i]
+                tl = len_start[i] if measured else ten_len[i]
+                if (nefc_start[i] if measured else nefc[i]) != 1:
+                    fault[i, 2] += 1  # rows beside the plant's: qfrc_constraint mixes them
+                    lam[i, 0] = np.nan
+                    viol[i, 0] = np.nan
+                else:
+                    value = tl[tendon]
+                    f = tendon_force(tj, rowadr, nnz, colind, qfrc_c[i], True)
+                    lam[i, 0] = f / (2.0 * value if lsq else 1.0)
+                    viol[i, 0] = value - target if lsq else (value - len0) - eqd0
+            if measured:
+                for p in range(J_start.shape[1]):
+                    J_start[i, p] = ten_J[i, p]
+                for p in range(len_start.shape[1]):
+                    len_start[i, p] = ten_len[i, p]
+                nefc_start[i] = nefc[i]
+            if singular:
+                fault[i, 0] = SINGULAR
+                run[i] = False
+                nfail += 1
+                continue
         if apply:
             k = ksteps[i]
             for c in range(vadr.shape[0]):
@@ -225,9 +267,6 @@ def why_not_batched(env: LearningEnv) -> str | None:
     reason = unbatchable(plant)
     if reason is not None:
         return reason
-    if plant.spec.holonomic.geometry != "nominal":
-        return ("measured geometry: the plant's singular_partition check of J(q) is not batched "
-                "yet")
     if not plant.B_is_identity:
         return "the input matrix B is not the identity"
     if env.task.surface_moves:
@@ -445,7 +484,8 @@ class VectorLearningEnv(VectorEnv):
                 colind=np.ascontiguousarray(m.ten_J_colind, dtype=np.int64),
                 lsq=plant.spec.holonomic.units == "length_squared",
                 target=float(plant.target(0.0)), len0=float(m.tendon_length0[tendon]),
-                eqd0=float(m.eq_data[e, 0]))
+                eqd0=float(m.eq_data[e, 0]),
+                dep=int(np.setdiff1d(np.arange(plant.n), plant.free)[0]))
         self._qadr, self._act = np.asarray(plant.qadr), np.asarray(plant.actuator_ids)
         self._free = env.features.free
         # Signals of every control step k of an episode (t = k dt), by the task's own functions.
@@ -471,6 +511,14 @@ class VectorLearningEnv(VectorEnv):
         # the violation of the holonomic row, or the slip (world x, y) of each rolling pair
         self._viol = np.full((N, m_rows), np.nan)
         self._qd_start = np.zeros((N, len(plant.vadr)))
+        # measured geometry: the step's own ten_J, ten_length and nefc (the batch leaves the new
+        # state's), from each lane's reset on
+        self.measured = not self.rolling and plant.spec.holonomic.geometry == "measured"
+        d = plant.data
+        self._J_start = np.zeros((N, d.ten_J.size if self.measured else 0))
+        self._len_start = np.zeros((N, d.ten_length.size if self.measured else 0))
+        self._nefc_start = np.zeros(N, dtype=np.int64)
+        self._stage = mujoco.mjtStage.mjSTAGE_VEL if self.measured else mujoco.mjtStage.mjSTAGE_NONE
         self._last_action = np.zeros((N, len(self.action_scale)))
         self._autoreset = np.zeros(N, dtype=np.bool_)
         self._obs = np.zeros((N, env.features.size), dtype=np.float32)
@@ -583,7 +631,7 @@ class VectorLearningEnv(VectorEnv):
             if ids is not None and ids.size == 0:
                 break
             try:
-                g.batch.step(ids, nstep=self.substeps)
+                g.batch.step(ids, nstep=self.substeps, stage=self._stage)
             except mjbatch.SimulationError as err:
                 for r in np.asarray(err.ids, dtype=int):
                     i = g.lo + r
@@ -612,7 +660,8 @@ class VectorLearningEnv(VectorEnv):
                        c["nv"], g.nefc, g.qfrc_c, g.ten_J, g.ten_len, c["tendon"], c["rowadr"],
                        c["nnz"], c["colind"], c["lsq"], c["target"], c["len0"], c["eqd0"],
                        self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"], self._dist,
-                       self._dist_idx[sl])
+                       self._dist_idx[sl], self.measured, self._J_start[sl], self._len_start[sl],
+                       self._nefc_start[sl], c["dep"], PARTITION_COND_MAX)
 
     def _stacked(self, name: str) -> np.ndarray:
         """A bound field of every lane, ``(N, ...)``."""
@@ -661,6 +710,10 @@ class VectorLearningEnv(VectorEnv):
             batch.warning[r, :, 0] = d.warning.lastinfo
             batch.warning[r, :, 1] = d.warning.number
             self._warn0[i] = d.warning.number[list(BAD_WARNINGS)]
+            if self.measured:
+                self._J_start[i] = d.ten_J.ravel()
+                self._len_start[i] = d.ten_length
+                self._nefc_start[i] = d.nefc
             self._dist_idx[i] = self._disturbance(env.task_spec.disturbance)
             self._ksteps[i] = self._steps[i] = 0
             self._lam[i] = self._viol[i] = np.nan
@@ -703,11 +756,29 @@ class VectorLearningEnv(VectorEnv):
             return {"cause": "mujoco_warning", "t": t,
                     "detail": f"MuJoCo rejected the state or controls ({mujoco.mjtWarning(w).name}: "
                               "it would reset or zero them)"}
+        if code == SINGULAR:
+            return {"cause": "singular_partition", "t": int(self._ksteps[i]) * self.dt,  # plant's time
+                    "detail": self._singular(i)}
         if code == LOST_CONTACT:
             a, b = self._env.plant_spec.rolling.contacts[arg]
             return {"cause": "lost_contact", "t": t,
                     "detail": f"geoms {a!r} and {b!r} are not in contact"}
         return {"cause": "nonfinite_state", "t": t, "detail": "qpos or qvel is not finite"}
+
+    def _singular(self, i: int) -> str:
+        """The plant's message for lane ``i``'s singular partition, from ``J`` of its state."""
+        c, plant = self._cfg, self._env.plant
+        batch, r = self.batch_of(i)
+        tj = batch.bind("ten_J")[r].ravel()
+        s = 2.0 * float(batch.bind("ten_length")[r][c["tendon"]]) if c["lsq"] else 1.0
+        J = np.zeros((1, plant.n))
+        for p in range(c["rowadr"], c["rowadr"] + c["nnz"]):
+            J[0, np.flatnonzero(c["vadr"] == c["colind"][p])] = s * tj[p]
+        try:
+            holonomic_L(J, plant.free, cond_max=PARTITION_COND_MAX)
+        except GeometryError as err:
+            return str(err)
+        return "J2 is singular (the vector env's check)"
 
     def _gather(self, infos: list[dict], lanes, step_info: dict | None) -> dict:
         """One ``info``: the step's arrays with the reset ``infos`` of ``lanes`` written in, and a
