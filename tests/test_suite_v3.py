@@ -12,7 +12,7 @@ from afc_mj.suite import evaluate as ev
 from afc_mj.suite import scorecard as sc
 from afc_mj.suite.spec import load_suite, select
 
-NEW_PLANTS = ("panda_wipe",)
+NEW_PLANTS = ("panda_wipe", "mobile_manipulator")
 CONDITIONS = ["nominal", "model_error", "sensor_noise", "saturation"]
 
 
@@ -49,17 +49,24 @@ def test_the_new_plants_have_the_four_conditions_and_they_fit_the_plant(v2_v3, p
     assert {"force_err", "violation", "smoothness"} <= set(by["nominal"].metrics)
 
 
-def test_panda_cells_score_on_the_laws_it_supports():
-    """--quick (0.3 s runs) of the Panda's four cells: the regressor and computed torque are
-    n/a with the plant's reason, the other four laws complete every draw and score."""
-    suite = select(load_suite("v3", quick=True), ["panda_wipe/*"])
+@pytest.mark.parametrize("plant", NEW_PLANTS)
+def test_new_cells_score_on_the_laws_the_plant_supports(plant):
+    """--quick (0.3 s runs) of the plant's four cells: the regressor and computed torque are
+    n/a with the plant's reason, the other four laws complete every draw and score; the mobile
+    plant's cells also hold its rolling contacts' slip and friction ratio."""
+    suite = select(load_suite("v3", quick=True), [f"{plant}/*"])
     doc = ev.evaluate(suite, ev.parse_controller("fuzzy"), workers=2)
     assert sc.validate(doc) == []
-    assert [c["id"] for c in doc["cells"]] == [f"panda_wipe/{k}" for k in CONDITIONS]
+    assert [c["id"] for c in doc["cells"]] == [f"{plant}/{k}" for k in CONDITIONS]
     for cell in doc["cells"]:
         for law in ("regressor", "computed_torque"):
             r = cell["results"][law]
-            assert r["available"] is False and "panda_wipe" in r["note"] and r["score"] is None
+            assert r["available"] is False and plant in r["note"] and r["score"] is None
+        if plant == "mobile_manipulator":
+            assert cell["kind"] == "mobile"
+            for law in ("fuzzy", "pd"):
+                r = cell["results"][law]
+                assert 0 < r["slip"] < 1e-3 and 0 < r["friction_ratio"] < 1  # rolling, in the cone
         for law in ("fuzzy", "pd", "sliding_mode", "rbf"):
             r = cell["results"][law]
             assert r["available"] and r["failure_rate"] == 0.0, (cell["id"], law, r["causes"])

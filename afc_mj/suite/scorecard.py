@@ -7,15 +7,15 @@ window: one disturbance period in the bundled suites), with ``e = q_free - q_ref
 free coordinate and every row of the window:
 
 * ``rms_err`` = sqrt(mean e^2) (rad or m), ``max_err`` = max |e|;
-* ``force_err`` = sqrt(mean (lambda - lambda_d)^2) (holonomic and unilateral plants, the
-  plant's lambda units: the paper's for the two-link arms, N for the three-link arm);
+* ``force_err`` = sqrt(mean (lambda - lambda_d)^2) (holonomic, unilateral and mobile plants,
+  the plant's lambda units: the paper's for the two-link arms, N for the others);
 * ``effort`` = sqrt(mean tau^2) over every actuator (N m or N; the torque applied, i.e. after
   saturation), ``peak_effort`` = max |tau|;
 * ``smoothness`` = sqrt(mean (tau_k - tau_{k-1})^2) over the window's consecutive control steps
   and the actuators (N m per control step): the chattering an actuator cannot follow;
-* ``violation``: holonomic, max |violation| over the window (the plant's m or rad);
+* ``violation``: holonomic and mobile, max |violation| over the window (the plant's m or rad);
   unilateral, the largest penetration max(0, -gap) (m);
-* ``slip`` (rolling plants): the largest slip speed |(slip_x, slip_y)| of a contact pair over the
+* ``slip`` (rolling and mobile plants): the largest slip speed |(slip_x, slip_y)| of a contact pair over the
   window (m/s); ``friction_ratio``: the largest |lambda| / (mu N) (1; above 1 the pair slides);
 * unilateral plants, over the whole run (every recorded row, also of a failed run):
   ``contact_fraction`` = the fraction of control steps in which the surface pushed, and
@@ -481,7 +481,7 @@ SCHEMA: dict[str, Any] = {
                     "id": {"type": "string"}, "plant": {"type": "string"},
                     "condition": {"enum": ["nominal", "perturbed_surface", "disturbance", "model_error",
                                            "sensor_noise", "saturation", "contact_force"]},
-                    "kind": {"enum": ["holonomic", "nonholonomic", "unilateral"]},
+                    "kind": {"enum": ["holonomic", "nonholonomic", "unilateral", "mobile"]},
                     "params": {"type": "object"},
                     "metrics": {"type": "array", "items": {"enum": [*METRIC_DOCS]}},
                     "duration": {"type": "number", "minimum": 0},

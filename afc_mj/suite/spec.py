@@ -89,17 +89,17 @@ CONDITION_KINDS = {
 }
 # Metric -> the plant kinds it applies to, in the scorecard's order.
 METRICS: dict[str, tuple[str, ...]] = {
-    "rms_err": ("holonomic", "nonholonomic", "unilateral"),
-    "max_err": ("holonomic", "nonholonomic", "unilateral"),
-    "force_err": ("holonomic", "unilateral"),
-    "effort": ("holonomic", "nonholonomic", "unilateral"),
-    "peak_effort": ("holonomic", "nonholonomic", "unilateral"),
-    "smoothness": ("holonomic", "nonholonomic", "unilateral"),
-    "violation": ("holonomic", "unilateral"),
-    "slip": ("nonholonomic",),
-    "friction_ratio": ("nonholonomic",),
-    "failure_rate": ("holonomic", "nonholonomic", "unilateral"),
-    "cvar_rms_err": ("holonomic", "nonholonomic", "unilateral"),
+    "rms_err": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "max_err": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "force_err": ("holonomic", "unilateral", "mobile"),
+    "effort": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "peak_effort": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "smoothness": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "violation": ("holonomic", "unilateral", "mobile"),
+    "slip": ("nonholonomic", "mobile"),
+    "friction_ratio": ("nonholonomic", "mobile"),
+    "failure_rate": ("holonomic", "nonholonomic", "unilateral", "mobile"),
+    "cvar_rms_err": ("holonomic", "nonholonomic", "unilateral", "mobile"),
     "contact_fraction": ("unilateral",),
     "max_gap": ("unilateral",),
 }
@@ -287,7 +287,8 @@ def _table(src: str, where: str, data, allowed: set[str]) -> dict:
 
 
 def plant_kind(plant_file: str) -> str:
-    """``holonomic``, ``nonholonomic`` or ``unilateral`` for a plant (name or path)."""
+    """``holonomic``, ``nonholonomic``, ``unilateral`` or ``mobile`` (a rolling base with a
+    holonomic constraint, :mod:`afc_mj.physics.mobile`) for a plant (name or path)."""
     from ..physics.unilateral import is_unilateral
     from ..run.commands import bundled_plant
 
