@@ -4,6 +4,9 @@
   (47)-(48) for nonholonomic ones, with the partitioned approximator of Sec. V over the
   controller spec's fuzzy partition (defaults from the task's reference, Remark 6.1).
 * ``pd``: the same robust part with the approximator off (Case 4).
+* On a mobile plant (``kind = "mobile"``: a rolling base with a holonomic constraint) every
+  law but the regressor ones is Theorem 3.1's on the actuated coordinates zeta, inside
+  ``tau = (R^T B)^{-1} u`` (:class:`~afc_mj.control.laws.MobileController`).
 * ``regressor``: the classical regressor-adaptive law (Remark 3.5), for plants whose spec
   names a built-in regressor (``plant.regressor``, see :data:`REGRESSORS`); its constants
   are measured from the plant's MJCF, not taken from the paper.
