@@ -43,6 +43,7 @@ The ``.mp4`` (H.264, yuv420p) needs the ``[video]`` extra: ``imageio`` and
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import importlib
 import json
@@ -60,17 +61,23 @@ import numpy as np
 from .cli_args import out_path, positive_float
 from .files import TEMP_INFIX, quiet_mujoco
 from .physics.build import build_plant
-from .physics.geometry import efc_jacobian
+from .physics.geometry import GeometryError, efc_jacobian
+from .physics.menagerie import is_menagerie
+from .physics.mjcf import plant_mjspec
+from .physics.surface import PREFIX as SURFACE_PREFIX
+from .physics.surface import add_surface
+from .physics.surface import rows as surface_rows
 from .run.recording import Recording
 from .specs.errors import SpecError
-from .specs.plant import HolonomicConstraint, PlantSpec, RollingConstraint
+from .specs.plant import MobileConstraint, PlantSpec, plant_spec_from_json
 
 # Arrow length of the reference force, as a fraction of model.stat.extent: arms (the arrow
 # sits on the circle, inside the view) and rolling plants (seen from farther away).
-ARROW_FRACTION = {"holonomic": 0.2, "nonholonomic": 0.5}
+ARROW_FRACTION = {"holonomic": 0.2, "nonholonomic": 0.5, "mobile": 0.3}
 # translucent cyan: apart from every bundled plant's colours (the diff-drive robot is blue)
 GHOST_RGBA = (0.05, 0.9, 0.8, 0.5)
-GHOST_RADIUS = 2.5  # ghost capsules (rods) are this much thicker than the plant's
+GHOST_RADIUS = 2.5  # ghost capsules (rods) are this much thicker than the plant's,
+GHOST_MARGIN = 0.02  # by at most this fraction of the extent (the Panda's links are 0.06 m thick)
 GHOST_SCALE = 1.06  # and its other geoms this much larger, so a tracking plant shows a halo
 ARROW_RGBA = (0.9, 0.1, 0.1, 1.0)
 SURFACE_RGBA = (0.95, 0.35, 0.95, 1.0)  # magenta: the moving surface at the frame's time
@@ -140,26 +147,21 @@ def _install(backend: str) -> None:
 # --------------------------------------------------------------------------- specs and models
 
 
-def plant_spec_from_json(d: dict) -> PlantSpec:
-    """The :class:`PlantSpec` of a recording's ``metadata["plant"]`` (``spec_json``'s inverse)."""
-    c = d["constraint"]
-    if d["kind"] == "holonomic":
-        targets = c.get("targets")
-        constraint = HolonomicConstraint(
-            equalities=tuple(c["equalities"]), units=c["units"], geometry=c["geometry"],
-            targets=None if targets is None else tuple(targets),
-            project_initial=bool(c["project_initial"]))
-    else:
-        constraint = RollingConstraint(contacts=tuple(tuple(p) for p in c["contacts"]))
-    return PlantSpec(name=d["name"], mjcf=Path(d["mjcf"]), kind=d["kind"],
-                     joints=tuple(d["joints"]), actuators=tuple(d["actuators"]),
-                     free=tuple(d["free"]), constraint=constraint, keyframe=d["keyframe"],
-                     control_dt=float(d["control_dt"]), regressor=d.get("regressor"),
-                     source=d.get("source", "<recording>"))
-
-
 def recording_model(rec: Recording) -> mujoco.MjModel:
-    """The model a recording ran: its MJCF text (``metadata["sources"]["mjcf"]``), else the file."""
+    """The model a recording ran.
+
+    A plant whose model is its MJCF file as written: the file's text the recording holds
+    (``metadata["sources"]["mjcf"]``), else the file. An edited plant (``metadata["mjcf_edits"]``:
+    a surface constraint, a Menagerie robot, servos made motors,
+    :func:`afc_mj.physics.mjcf.compile_plant`): the edited model's XML the recording holds
+    (``mjcf_edits["mjcf"]``), so it renders without the plant's file; when that text does not
+    compile alone (a Menagerie robot's meshes, named relative to its folder), the same edits
+    made again from the spec (its file, or the local Menagerie cache). A surface's model is
+    then completed by :func:`surface_model`."""
+    spec = plant_spec_from_json(rec.metadata["plant"])
+    edited = (rec.metadata.get("mjcf_edits") or {}).get("mjcf")
+    if edited:
+        return _edited_model(spec, edited)
     text = (rec.metadata.get("sources") or {}).get("mjcf")
     path = Path(rec.metadata["plant"]["mjcf"])
     if text:
@@ -173,6 +175,104 @@ def recording_model(rec: Recording) -> mujoco.MjModel:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as err:
         raise RenderError(f"MuJoCo could not compile {path.name}: {' '.join(str(err).split())}") from None
+
+
+def _edited_model(spec: PlantSpec, text: str | None) -> mujoco.MjModel:
+    """The edited model of ``spec`` from ``text`` (its XML), else from the spec itself."""
+    s = None
+    if text:
+        try:
+            s = mujoco.MjSpec.from_string(text)
+            s.compile()
+        except ValueError:
+            s = None
+    if s is None:
+        try:
+            s, _ = plant_mjspec(spec)
+            if spec.holonomic is not None and spec.holonomic.surface is not None:
+                _, s = add_surface(spec, s)
+        except (SpecError, OSError, ValueError) as err:
+            raise RenderError(f"the recording's edited model does not compile alone and its plant "
+                              f"cannot be remade here: {' '.join(str(err).split())}") from None
+    if spec.holonomic is not None and spec.holonomic.surface is not None:
+        return surface_model(spec, s)
+    try:
+        return s.compile()
+    except ValueError as err:
+        raise RenderError(f"MuJoCo could not compile the recording's model: "
+                          f"{' '.join(str(err).split())}") from None
+
+
+def _added(spec: PlantSpec, s: mujoco.MjSpec) -> list:
+    """The surface rows of ``spec`` that ``s`` holds (a circle whose site cannot leave its
+    plane has one of its two, :func:`afc_mj.physics.surface.add_surface`)."""
+    found = surface_rows(spec.holonomic.surface, spec.source)
+    return [row for k, row in enumerate(found) if s.site(f"{SURFACE_PREFIX}{k}") is not None]
+
+
+def surface_model(spec: PlantSpec, s: mujoco.MjSpec) -> mujoco.MjModel:
+    """The compiled model of ``s``, ``spec``'s MJCF with its surface added, as the painter needs it.
+
+    * The added world sites are put where :func:`afc_mj.physics.surface.rows` puts them: the
+      XML text holds MuJoCo's 6 significant digits, 0.3 mm on the 1e4 m sphere that stands
+      for a plane (panda_wipe), while the spec gives them in full; the model is then the one
+      the run compiled (``tests/test_render_plants.py``: the constraint's residual at the
+      recorded states is the recorded violation).
+    * ``model.stat`` (the arrows', the ghost's and the free camera's scale) is the model's
+      without those sites: a plane's lies 1e4 m away and would make the extent 1e4 m. It is
+      that of a copy with the sites moved onto the held site at ``qpos0`` (inside the plant's
+      bounding box), which is MuJoCo's statistic of the unedited MJCF.
+    """
+    added = _added(spec, s)
+    for k, row in enumerate(added):
+        s.site(f"{SURFACE_PREFIX}{k}").pos = list(row.centre)
+    try:
+        model = s.compile()
+        d = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, d)
+        held = d.site(spec.holonomic.surface.site).xpos.copy()
+        bare = s.copy()
+        for k in range(len(added)):
+            bare.site(f"{SURFACE_PREFIX}{k}").pos = list(held)
+        stat = bare.compile().stat
+    except (ValueError, KeyError) as err:
+        raise RenderError(f"MuJoCo could not compile the recording's model: "
+                          f"{' '.join(str(err).split())}") from None
+    model.stat.extent, model.stat.meansize = stat.extent, stat.meansize
+    model.stat.center[:] = stat.center
+    return model
+
+
+def drawn_spec(spec: PlantSpec, model: mujoco.MjModel) -> PlantSpec:
+    """The spec the painter builds its plant with on ``model``, the plant's edited model
+    (:func:`recording_model`): ``spec`` itself for a plant whose model is its MJCF as written.
+
+    For an edited plant, ``spec`` as that model sees it, so that the plant is built from
+    the model alone (the plants remake their edits from the spec's file otherwise, which a
+    recording made elsewhere does not have): a surface becomes the equalities it added
+    (``afc_surface_<k>``), their targets (:func:`afc_mj.physics.surface.rows`) written into
+    ``model.eq_data`` as the plants write them (length minus ``tendon_length0``, MuJoCo's
+    offset); ``actuation = "mjcf"`` (the model's servos are motors already), and a
+    Menagerie robot's ``mjcf`` names the recording's model."""
+    h = spec.holonomic
+    edits: dict = {}
+    if h is not None and h.surface is not None:
+        names = []
+        for k, row in enumerate(surface_rows(h.surface, spec.source)):
+            e = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{SURFACE_PREFIX}{k}")
+            if e < 0:
+                break
+            model.eq_data[e, 0] = row.target - float(model.tendon_length0[int(model.eq_obj1id[e])])
+            names.append(f"{SURFACE_PREFIX}{k}")
+        h = dataclasses.replace(h, surface=None, equalities=tuple(names))
+        c = spec.constraint
+        edits["constraint"] = (dataclasses.replace(c, holonomic=h)
+                               if isinstance(c, MobileConstraint) else h)
+    if spec.actuation != "mjcf":
+        edits["actuation"] = "mjcf"
+    if is_menagerie(str(spec.mjcf)):
+        edits["mjcf"] = Path(f"<{spec.name}: the recording's model>")
+    return dataclasses.replace(spec, **edits) if edits else spec
 
 
 # --------------------------------------------------------------------------- reference ghost
@@ -218,6 +318,37 @@ def rolling_step(plant, qpos: np.ndarray, q_ref: np.ndarray, zd_ref: np.ndarray,
     out[plant.qadr[dep]] += dt * qd[dep]
     out[plant.qadr[plant.free]] = q_ref
     return out
+
+
+def mobile_step(plant, qpos: np.ndarray, q_ref: np.ndarray, zd_ref: np.ndarray, dt: float) -> np.ndarray:
+    """One explicit Euler step of the reference ghost of a mobile plant: every coordinate
+    moves by ``dt L(q) zd_ref`` (``qd = R L_zeta zetad1``, on the rolling and the holonomic
+    rows at once, :meth:`afc_mj.physics.mobile.MobilePlant.current_geometry`), the free ones
+    (``zeta1``) are set to ``q_ref`` (the value at the end of the step), and the dependent
+    actuated ones (the arm's) are solved back onto the holonomic rows, so that the ghost's
+    tip stays on its surface instead of drifting with the Euler steps. Uses ``plant.data`` as
+    scratch; a lost contact or a singular partition holds the base (the arm still follows)."""
+    d = plant.data
+    out = qpos.copy()
+    d.qpos[:] = qpos
+    try:
+        qd = plant.current_geometry()["L"] @ zd_ref
+    except (SpecError, GeometryError):
+        qd = np.zeros(plant.n)
+    out[plant.qadr] += dt * qd
+    out[plant.qadr[plant.free1]] = q_ref
+    return _project_arm(plant, out)
+
+
+def _project_arm(plant, qpos: np.ndarray) -> np.ndarray:
+    """``qpos`` with a mobile plant's dependent actuated coordinates solved onto its
+    holonomic rows (the plant's own Newton projection; unchanged where it fails)."""
+    plant.data.qpos[:] = qpos
+    try:
+        plant.project("<reference ghost>", "q_ref")
+    except SpecError:
+        return qpos.copy()
+    return plant.data.qpos.copy()
 
 
 # --------------------------------------------------------------------------- drawing
@@ -274,9 +405,16 @@ class Painter:
         if width < 2 or height < 2 or width % 2 or height % 2:
             raise RenderError(f"frame size must be even and at least 2 x 2 pixels, got {width} x {height}")
         quiet_mujoco()
-        self.plant = build_plant(spec, model=model, check=False)
+        if model is None and spec.holonomic is not None and spec.holonomic.surface is not None:
+            model = _edited_model(spec, None)  # its stat without the far sites (surface_model)
+        self.plant = build_plant(spec if model is None else drawn_spec(spec, model), model=model,
+                                 check=False)
         m = self.model = self.plant.model
         self.kind = spec.kind
+        self.surface = None if spec.holonomic is None else spec.holonomic.surface
+        for t in range(m.ntendon):  # a surface's tendons run to sites up to 1e4 m away
+            if m.tendon(t).name.startswith(SURFACE_PREFIX):
+                m.tendon_group[t] = 5  # hidden, as their sites (MjvOption shows groups 0-2)
         self.camera = self._camera(camera)
         if m.nlight == 0:  # no light of its own: a brighter headlight, else a near-black video
             m.vis.headlight.active = 1
@@ -338,8 +476,9 @@ class Painter:
             self._framed = True
 
     def _force_tendons(self) -> list[int | None]:
-        """Per holonomic constraint row: the tendon whose line carries its force, or None."""
-        if self.kind != "holonomic":
+        """Per holonomic constraint row: the tendon whose line carries its force, or None (a
+        surface's rows are tendons too: along a plane's normal at the site)."""
+        if self.kind == "nonholonomic":
             return []
         m, out = self.model, []
         for e in self.plant.eq_ids:
@@ -364,6 +503,8 @@ class Painter:
         arm's plane); None for any other constraint."""
         if self.kind != "holonomic" or not self._tendons or self._tendons[0] is None:
             return None
+        if self.surface is not None and self.surface.shape not in ("sphere", "circle"):
+            return None  # a plane's or a line's tendons run from sites 1e4 m away
         m, d = self.model, self.data
         tendon = self._tendons[0]
         adr, num = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
@@ -397,29 +538,32 @@ class Painter:
     # --- arrows --------------------------------------------------------------------------
 
     def _arrows(self, forces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(point, force vector in N) per drawn force at the state in ``self.data``."""
+        """(point, force vector in N, whether the arrow ends at the point) per drawn force at
+        the state in ``self.data`` (:meth:`_hidden_side`)."""
         d = self.data
         out = []
+        for row, tendon in enumerate(self._tendons):  # holonomic rows (none on a rolling plant)
+            if tendon is None or row >= len(forces):
+                continue
+            adr, num = int(d.ten_wrapadr[tendon]), int(d.ten_wrapnum[tendon])
+            if num < 2:
+                continue
+            pts = d.wrap_xpos.reshape(-1, 3)
+            p0, p1 = pts[adr + num - 2], pts[adr + num - 1]
+            u = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-12)
+            f = forces[row] * u  # J^T f: +f lengthens the tendon
+            out.append((p1.copy(), f, self._hidden_side(tendon, p1, f)))
         if self.kind == "holonomic":
-            for row, tendon in enumerate(self._tendons):
-                if tendon is None or row >= len(forces):
-                    continue
-                adr, num = int(d.ten_wrapadr[tendon]), int(d.ten_wrapnum[tendon])
-                if num < 2:
-                    continue
-                pts = d.wrap_xpos.reshape(-1, 3)
-                p0, p1 = pts[adr + num - 2], pts[adr + num - 1]
-                u = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-12)
-                out.append((p1.copy(), forces[row] * u))  # J^T f: +f lengthens the tendon
             return out
+        forces = forces[len(self._tendons):]  # a mobile plant's wheels follow its tip rows
         pairs = self.plant.pairs
-        for k, (a, b) in enumerate(pairs):
+        for k, (a, b) in enumerate(pairs[:len(forces) // 2]):
             for i in range(d.ncon):
                 if {int(d.contact.geom1[i]), int(d.contact.geom2[i])} == {a, b}:
                     f = np.array([forces[2 * k], forces[2 * k + 1], 0.0])
                     lift = np.array([0.0, 0.0, 0.02 * float(self.model.stat.extent)])
                     # above the ground, and beside the wheel rather than under it or the body
-                    out.append((d.contact.pos[i] + lift + self._beside(a, d.contact.pos[i]), f))
+                    out.append((d.contact.pos[i] + lift + self._beside(a, d.contact.pos[i]), f, False))
                     break
         return out
 
@@ -446,22 +590,46 @@ class Painter:
             side = float(np.dot(np.asarray(self.renderer.scene.camera[0].pos) - point, axle))
         return np.sign(side or 1.0) * (half + 0.03 * float(m.stat.extent)) * axle
 
+    def _hidden_side(self, tendon: int, point: np.ndarray, f: np.ndarray) -> bool:
+        """Whether a surface's arrow at its held site ``point`` is drawn ending there (on the
+        surface's side) rather than starting there: when the robot's other bodies lie along
+        ``f`` within the arrow's length and not along ``-f`` (the Panda's flange presses down
+        on the table, the wrist is above it). Any other arrow starts at its point."""
+        m, d = self.model, self.data
+        mag = float(np.linalg.norm(f))
+        if self.surface is None or mag == 0.0 or not m.tendon(tendon).name.startswith(SURFACE_PREFIX):
+            return False
+        last = int(m.tendon_adr[tendon]) + int(m.tendon_num[tendon]) - 1  # the held site
+        body = int(m.site_bodyid[int(m.wrap_objid[last])])
+        reach = 2.0 * self.arrow_length
+        geom = np.zeros(1, dtype=np.int32)
+
+        def blocked(v: np.ndarray) -> bool:
+            dist = mujoco.mj_ray(m, d, point, v, None, 1, body, geom)
+            return 0.0 <= dist < reach
+
+        u = f / mag
+        return blocked(u) and not blocked(-u)
+
     def _draw_arrows(self, scene, arrows, labels: Sequence[str]) -> None:
         if self.force_ref is None:
-            mags = [np.linalg.norm(f) for _, f in arrows if np.linalg.norm(f) > 0]
+            mags = [np.linalg.norm(f) for _, f, _ in arrows if np.linalg.norm(f) > 0]
             if not mags:
                 return
             self.force_ref = float(mags[0])
         scale = self.arrow_length / self.force_ref  # m per N
         width = 0.02 * float(self.model.stat.extent)
         labels = list(labels)
-        for i, (p, f) in enumerate(arrows):
+        for i, (p, f, ends_here) in enumerate(arrows):
             mag = float(np.linalg.norm(f))
             if not np.isfinite(mag) or mag == 0.0:
                 continue
             text = labels[i] if i < len(labels) else f"{mag:.3g} N"  # unlabelled: the magnitude
             length = min(scale * mag, 2 * self.arrow_length)
-            tip = p + f / mag * length
+            if ends_here:
+                p, tip = p - f / mag * length, p
+            else:
+                tip = p + f / mag * length
             g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_ARROW), ARROW_RGBA)
             if g is None:
                 return
@@ -488,7 +656,8 @@ class Painter:
             geom.rgba[:] = GHOST_RGBA
             geom.pos[:] = np.asarray(geom.pos) + shift
             if geom.type == capsule:  # scene capsules: size = (radius, radius, half-length)
-                geom.size[:2] = np.asarray(geom.size[:2]) * GHOST_RADIUS
+                r = np.asarray(geom.size[:2])
+                geom.size[:2] = np.minimum(r * GHOST_RADIUS, r + GHOST_MARGIN * float(m.stat.extent))
             elif geom.type < int(mujoco.mjtGeom.mjNGEOMTYPES):
                 geom.size[:] = np.asarray(geom.size) * GHOST_SCALE
             geom.label = ""
@@ -531,7 +700,7 @@ class Painter:
         r = self.renderer
         r.update_scene(d, camera=self.camera, scene_option=self.option)
         scene = r.scene
-        if self.kind == "nonholonomic":
+        if self.kind != "holonomic":
             self.paths["plant"].append(self._path_point(d))
             if ghost_qpos is not None:
                 self.ghost.qpos[:] = ghost_qpos
@@ -583,38 +752,63 @@ def frame_rows(t: np.ndarray, fps: float, dt: float) -> np.ndarray:
     return np.minimum(np.rint(np.arange(count) / (fps * dt)).astype(int), n - 1)
 
 
-def _forces(rec: Recording) -> tuple[np.ndarray | None, list[list[str]], list[str]]:
-    """Forces to draw (N, per row), their short labels (per row and arrow), and a caption
-    line per row with the values in the plant's units."""
+def _forces(rec: Recording) -> tuple[np.ndarray | None, np.ndarray | None, list[list[str]], list[str]]:
+    """Forces to draw (N, per row: a holonomic plant's rows, a rolling plant's ``f_x, f_y``
+    per pair, a mobile plant's rows then its pairs), the drawn arrows' magnitudes (N, per
+    row and arrow), their short labels, and a caption line per row with the values in the
+    plant's units."""
     n = len(rec["t"])
-    if rec.metadata["plant"]["kind"] == "nonholonomic":
-        lam = np.nan_to_num(rec["lambda"])
-        wheels = [pair[0] for pair in rec.metadata["plant"]["constraint"]["contacts"]]
+    spec = plant_spec_from_json(rec.metadata["plant"])
+    parts = []  # (forces, magnitudes, labels, lines), each per row
+    if spec.kind != "nonholonomic":
+        part = _row_forces(rec, spec)
+        if part is None:
+            return None, None, [[]] * n, [""] * n
+        parts.append(part)
+    if spec.kind != "holonomic":  # the wheels' friction: a mobile plant's contact_force
+        lam = np.nan_to_num(rec["lambda" if spec.kind == "nonholonomic" else "contact_force"])
+        wheels = [pair[0] for pair in spec.rolling.contacts]
         mags = np.hypot(lam[:, 0::2], lam[:, 1::2])
-        labels = [[f"{m:.2f} N" for m in row] for row in mags]
-        lines = [", ".join(f"{w}: lambda = ({r[2 * k]:.2f}, {r[2 * k + 1]:.2f}) N"
-                           for k, w in enumerate(wheels)) for r in lam]
-        return lam, labels, lines
+        parts.append((lam, mags, [[f"{m:.2f} N" for m in row] for row in mags],
+                      [", ".join(f"{w}: lambda = ({r[2 * k]:.2f}, {r[2 * k + 1]:.2f}) N"
+                                 for k, w in enumerate(wheels)) for r in lam]))
+    forces = np.hstack([p[0] for p in parts])
+    mags = np.hstack([p[1] for p in parts])
+    labels = [sum((p[2][k] for p in parts), []) for k in range(n)]
+    lines = [" | ".join(p[3][k] for p in parts) for k in range(n)]
+    return forces, mags, labels, lines
+
+
+def _row_names(rec: Recording, spec: PlantSpec, count: int) -> list[str]:
+    """Caption names of the holonomic rows: the equalities, or for a surface the held site
+    and the row (``end_effector (plane)``)."""
+    names = rec.metadata["arrays"]["lambda"].get("labels") or [""] * count
+    h = spec.holonomic
+    if h is not None and h.surface is not None:
+        rows = surface_rows(h.surface, spec.source)
+        names = [f"{h.surface.site} ({rows[int(e[len(SURFACE_PREFIX):])].what})"
+                 if e.startswith(SURFACE_PREFIX) and e[len(SURFACE_PREFIX):].isdigit()
+                 and int(e[len(SURFACE_PREFIX):]) < len(rows) else e for e in names]
+    return list(names)[:count]
+
+
+def _row_forces(rec: Recording, spec: PlantSpec):
+    """The holonomic rows' part of :func:`_forces`, or None when no force in N is recorded."""
     unit = rec.unit("lambda")
     newton = rec["lambda_newton"] if "lambda_newton" in rec else (
         rec["lambda"] if unit.startswith("N") else None)
     if newton is None:
-        return None, [[]] * n, [""] * n
-    newton, lam = np.nan_to_num(newton), np.nan_to_num(rec["lambda"])
-    names = rec.metadata["arrays"]["lambda"].get("labels") or [""] * lam.shape[1]
-    same = unit.startswith("N")
+        return None
+    newton, lam, same = np.nan_to_num(newton), np.nan_to_num(rec["lambda"]), unit.startswith("N")
+    names = _row_names(rec, spec, newton.shape[1])
     labels = [[f"{f:.1f} N" for f in row] for row in newton]
     lines = [", ".join(f"{e}: {f:.2f} N" if same else f"{e}: lambda = {v:.3f} ({unit}) = {f:.2f} N"
                        for e, v, f in zip(names, lr, nr, strict=True))
              for lr, nr in zip(lam, newton, strict=True)]
-    return newton, labels, lines
+    return newton, np.abs(newton), labels, lines
 
 
-def _force_ref(rec: Recording, forces: np.ndarray) -> float | None:
-    if rec.metadata["plant"]["kind"] == "nonholonomic":
-        mags = np.hypot(forces[:, 0::2], forces[:, 1::2]).ravel()
-    else:
-        mags = np.abs(forces).ravel()
+def _force_ref(mags: np.ndarray) -> float | None:
     mags = mags[np.isfinite(mags) & (mags > 0)]
     # the median: a start-up transient (the wheel's 12 N against 0.5 N after it) would make
     # every later arrow a few pixels long; larger forces are clipped at twice the length
@@ -654,15 +848,19 @@ def ghost_poses(painter: Painter, rec: Recording, rows: np.ndarray) -> np.ndarra
     dt = float(rec.metadata["control_dt"])
     wanted = {int(k): i for i, k in enumerate(rows)}
     out = np.empty((len(rows), qpos.shape[1]))
-    g = qpos[0].copy()
-    g[plant.qadr[plant.free]] = rec["q_ref"][0]
     q_ref, qd_ref = rec["q_ref"], rec["qd_ref"]
+    mobile = painter.kind == "mobile"
+    g = qpos[0].copy()
+    g[plant.qadr[plant.free1 if mobile else plant.free]] = q_ref[0]
+    if mobile:
+        g = _project_arm(plant, g)
+    step = mobile_step if mobile else rolling_step
     last = int(rows.max())
     for k in range(last + 1):
         if k in wanted:
             out[[i for i, r in enumerate(rows) if r == k]] = g
         if k < last:
-            g = rolling_step(plant, g, q_ref[k + 1], qd_ref[k], dt)
+            g = step(plant, g, q_ref[k + 1], qd_ref[k], dt)
     return out
 
 
@@ -672,9 +870,9 @@ def frames(rec: Recording, *, fps: float = 30.0, width: int = 640, height: int =
     spec = plant_spec_from_json(rec.metadata["plant"])
     dt = float(rec.metadata["control_dt"])
     rows = frame_rows(rec["t"], fps, dt)
-    forces, labels, lines = _forces(rec)
+    forces, mags, labels, lines = _forces(rec)
     painter = Painter(spec, model=recording_model(rec), width=width, height=height, camera=camera,
-                      shadows=shadows, force_ref=None if forces is None else _force_ref(rec, forces))
+                      shadows=shadows, force_ref=None if mags is None else _force_ref(mags))
     try:
         circles = surface_radii(painter, rec, rows)
         ghosts = ghost_poses(painter, rec, rows)

@@ -296,3 +296,64 @@ def check_timestep(p: PlantSpec) -> None:
     if not (math.isfinite(dt) and dt > 0):
         raise spec_error(str(p.mjcf), "option timestep", f"must be a positive number of seconds, "
                          f"got {dt:g}")
+
+
+# --- from JSON: the inverse of afc_mj.run.recording.spec_json for a plant spec ------------------
+
+
+def _tuple(v) -> tuple | None:
+    return None if v is None else tuple(v)
+
+
+def _surface_from_json(s: dict | None) -> SurfaceConstraint | None:
+    if s is None:
+        return None
+    return SurfaceConstraint(site=s["site"], shape=s["shape"], centre=tuple(s["centre"]),
+                             radius=s.get("radius"), normal=_tuple(s.get("normal")),
+                             direction=_tuple(s.get("direction")), solref=_tuple(s.get("solref")),
+                             solimp=_tuple(s.get("solimp")))
+
+
+def _holonomic_from_json(c: dict) -> HolonomicConstraint:
+    return HolonomicConstraint(equalities=tuple(c.get("equalities") or ()),
+                               units=c.get("units", "mujoco"), geometry=c.get("geometry", "measured"),
+                               targets=_tuple(c.get("targets")),
+                               project_initial=bool(c.get("project_initial", False)),
+                               surface=_surface_from_json(c.get("surface")))
+
+
+def _rolling_from_json(c: dict) -> RollingConstraint:
+    return RollingConstraint(contacts=tuple(tuple(pair) for pair in c["contacts"]))
+
+
+def constraint_from_json(c: dict) -> HolonomicConstraint | RollingConstraint | MobileConstraint:
+    """The constraint of a plant spec's JSON form, told apart by its fields: ``holonomic`` and
+    ``rolling`` (:class:`MobileConstraint`), ``contacts`` (:class:`RollingConstraint`), else
+    :class:`HolonomicConstraint` (its ``equalities`` or its ``surface``)."""
+    if not isinstance(c, dict):
+        raise TypeError(f"plant.constraint: expected an object, got {type(c).__name__}")
+    if "holonomic" in c or "rolling" in c:
+        return MobileConstraint(holonomic=_holonomic_from_json(c["holonomic"]),
+                                rolling=_rolling_from_json(c["rolling"]))
+    if "contacts" in c:
+        return _rolling_from_json(c)
+    return _holonomic_from_json(c)
+
+
+def plant_spec_from_json(d: dict) -> PlantSpec:
+    """The :class:`PlantSpec` of its JSON form (a recording's ``metadata["plant"]``): the
+    inverse of :func:`afc_mj.run.recording.spec_json`, ``plant_spec_from_json(spec_json(s)) ==
+    s`` for every spec (lists back to tuples, ``mjcf`` back to a ``Path``).
+
+    Every constraint type (equalities, a surface, rolling contacts, both for a mobile plant),
+    ``scale``, ``actuation``, ``regressor`` and ``source``; fields a recording made before
+    them lacks take their defaults (``source``: ``"<recording>"``). Raises ``KeyError`` (a
+    required field missing), ``TypeError``/``ValueError`` (a malformed one) or
+    :class:`~afc_mj.specs.errors.SpecError` (a spec the checks refuse)."""
+    return PlantSpec(name=d["name"], mjcf=Path(d["mjcf"]), kind=d["kind"],
+                     joints=tuple(d["joints"]), actuators=tuple(d["actuators"]),
+                     free=tuple(d["free"]), constraint=constraint_from_json(d["constraint"]),
+                     keyframe=d.get("keyframe", "initial"), control_dt=float(d["control_dt"]),
+                     regressor=d.get("regressor"),
+                     scale=tuple((str(k), f) for k, f in (d.get("scale") or ())),
+                     actuation=d.get("actuation", "mjcf"), source=d.get("source", "<recording>"))
