@@ -6,6 +6,7 @@ proportional to the recorded force, the mobile ghost follows the reference kinem
 frames render through the API and the command line."""
 
 import argparse
+import copy
 import dataclasses
 import math
 
@@ -16,7 +17,7 @@ import pytest
 from afc_mj import render
 from afc_mj.physics.mjcf import bundled_plants
 from afc_mj.run.commands import plant_specs
-from afc_mj.run.recording import spec_json
+from afc_mj.run.recording import Recording, spec_json
 from afc_mj.run.runs import RunSpec, simulate
 from afc_mj.specs.plant import plant_spec_from_json
 from afc_mj.specs.toml import load_plant
@@ -68,12 +69,22 @@ def _plant(rec):
 PLANTS = ["panda_wipe", "mobile_manipulator"]
 
 
+def _elsewhere(rec):
+    """``rec`` as if made on another machine: its plant's files do not exist here."""
+    meta = copy.deepcopy(rec.metadata)
+    meta["plant"]["mjcf"] = "elsewhere/model.xml"
+    meta["plant"]["source"] = "elsewhere/plant.toml"
+    return Recording(rec.arrays, meta)
+
+
+@pytest.mark.parametrize("where", ["here", "elsewhere"])
 @pytest.mark.parametrize("name", PLANTS)
-def test_the_painters_model_is_the_one_the_run_compiled(recs, name):
+def test_the_painters_model_is_the_one_the_run_compiled(recs, name, where):
     """At the recorded states the surface's row has the recorded residual (to the 2e-12 m
     precision of a 1e4 m tendon; the XML text alone puts the plane 3e-4 m off on the Panda),
-    and the model's extent is the plant's, not the far site's 1e4 m."""
-    rec = recs[name]
+    also where the plant's files do not exist, and the model's extent is the plant's, not
+    the far site's 1e4 m."""
+    rec = recs[name] if where == "here" else _elsewhere(recs[name])
     spec, plant = _plant(rec)
     m, d = plant.model, plant.data
     assert plant.equalities == ("afc_surface_0",)
@@ -82,7 +93,7 @@ def test_the_painters_model_is_the_one_the_run_compiled(recs, name):
         mujoco.mj_fwdPosition(m, d)
         rows = np.flatnonzero(d.efc_type[:d.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY))
         np.testing.assert_allclose(d.efc_pos[rows], rec["violation"][k], rtol=0, atol=1e-10)
-    bare = mujoco.MjModel.from_xml_path(str(spec.mjcf))
+    bare = mujoco.MjModel.from_xml_path(str(load_plant(bundled_plants()[name]).mjcf))
     assert m.stat.extent == pytest.approx(bare.stat.extent, rel=1e-12) and m.stat.extent < 2
 
 
