@@ -4,19 +4,27 @@
                   [--width 640 --height 480] [--shadows]
 
 Every recording holds the full ``qpos`` of every row and, in its metadata, the plant spec
-and the MJCF text it ran (so a recording renders on its own, wherever it was made). A
-frame shows, at the rows nearest to ``t = i / fps``:
+and the MJCF text it ran, the edited model's for a plant whose model is its MJCF plus edits
+(a surface constraint, a Menagerie robot, servos made motors: :func:`recording_model`), so a
+recording renders on its own, wherever it was made. Every bundled plant renders. A frame
+shows, at the rows nearest to ``t = i / fps``:
 
 * the plant, seen from the model's first named camera (``--camera`` for another; when the
   model has none, a free camera that follows the plant's bodies, and a brighter headlight
   when it has no light). The bundled models have one: ``plane`` for the arms (the
-  circle drawn), ``track`` (following the centre of mass) for the rolling plants;
+  circle drawn), ``track`` (following the centre of mass) for the rolling and mobile
+  plants; panda_wipe has none;
 * the constraint force as red arrows, labelled with their magnitude in N: for a holonomic
   plant the force of each tendon equality along the tendon at its last point (the end
   effector; ``lambda_newton``, +f pushes the end effector away along the tendon, as
   ``J^T f``), for a rolling plant the tangential contact force ``lambda = (f_x, f_y)`` of
-  each pair at its contact point. Joint, connect and weld equalities get no arrow (their
-  force is not a point force along a known line). A caption at the bottom left gives the
+  each pair at its contact point, for a mobile plant both (its holonomic rows, then its
+  wheels' friction, ``contact_force``). A surface's rows (``[plant.constraint.surface]``)
+  are tendons from added world sites, so their arrow lies along the surface's normal at
+  the held site (a plane's: up, the table or floor pushing the site with lambda > 0); it
+  ends at the site instead of starting there when the robot's other bodies lie on that
+  side (the Panda's wrist above its flange). Joint, connect and weld equalities get no
+  arrow (their force is not a point force along a known line). A caption at the bottom left gives the
   case, the time, the values in the plant's units (e.g. the paper's lambda of
   ``phi = l^2 - r^2`` in Example 1, and the same force in N) and the arrows' common scale:
   ``ARROW_FRACTION`` of the model's extent stands for the median of the run's force
@@ -28,7 +36,9 @@ frame shows, at the rows nearest to ``t = i / fps``:
   the ghost stays on the drawn circle while the plant follows the moving one; for a rolling
   plant they are integrated along the reference (``qd = R(q) zd_ref``, explicit Euler at
   the control period from the initial state), and the paths travelled by the plant (red)
-  and the ghost (cyan) are drawn on the ground;
+  and the ghost (cyan) are drawn on the ground; for a mobile plant every coordinate moves
+  by ``qd = L(q) zd_ref`` (the rolling and the holonomic rows at once, :func:`mobile_step`),
+  the arm's dependent coordinates then solved back onto its surface, and both paths drawn;
 * on a perturbed surface (``task.surface``), the moving circle where it is at the frame's
   time, in magenta (the model's own circle stays at the nominal radius): for a holonomic plant
   whose constraint is a tendon from a fixed point (:func:`surface_radii`).
@@ -387,7 +397,9 @@ class Painter:
     ----------
     spec:
         The plant spec; the painter builds its own plant on ``model`` (default: compile
-        ``spec.mjcf``), so it never touches a simulation's ``MjData``.
+        ``spec.mjcf``, with its edits), so it never touches a simulation's ``MjData``. For
+        an edited plant ``model`` is the edited one (:func:`recording_model`), and the plant
+        is built with :func:`drawn_spec`, from the model alone.
     width, height:
         Frame size in pixels (even, for H.264).
     camera:
@@ -538,8 +550,22 @@ class Painter:
     # --- arrows --------------------------------------------------------------------------
 
     def _arrows(self, forces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(point, force vector in N, whether the arrow ends at the point) per drawn force at
-        the state in ``self.data`` (:meth:`_hidden_side`)."""
+        """(start point, force vector in N) per drawn force at the state in ``self.data``; an
+        arrow that ends at its point (:meth:`_hidden_side`) starts its drawn length before it."""
+        out = self._points(forces)
+        if self.force_ref is None:
+            mags = [np.linalg.norm(f) for _, f, _ in out if np.linalg.norm(f) > 0]
+            self.force_ref = float(mags[0]) if mags else None
+        return [(p - f / np.linalg.norm(f) * self._length(float(np.linalg.norm(f))) if ends else p, f)
+                for p, f, ends in out]
+
+    def _length(self, mag: float) -> float:
+        """The drawn length (m) of a force of ``mag`` N: ``arrow_length`` per ``force_ref``,
+        clipped at twice ``arrow_length``."""
+        return min(self.arrow_length / self.force_ref * mag, 2 * self.arrow_length)
+
+    def _points(self, forces: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+        """(point, force vector in N, whether the arrow ends at the point) per drawn force."""
         d = self.data
         out = []
         for row, tendon in enumerate(self._tendons):  # holonomic rows (none on a rolling plant)
@@ -613,23 +639,18 @@ class Painter:
 
     def _draw_arrows(self, scene, arrows, labels: Sequence[str]) -> None:
         if self.force_ref is None:
-            mags = [np.linalg.norm(f) for _, f, _ in arrows if np.linalg.norm(f) > 0]
+            mags = [np.linalg.norm(f) for _, f in arrows if np.linalg.norm(f) > 0]
             if not mags:
                 return
             self.force_ref = float(mags[0])
-        scale = self.arrow_length / self.force_ref  # m per N
         width = 0.02 * float(self.model.stat.extent)
         labels = list(labels)
-        for i, (p, f, ends_here) in enumerate(arrows):
+        for i, (p, f) in enumerate(arrows):
             mag = float(np.linalg.norm(f))
             if not np.isfinite(mag) or mag == 0.0:
                 continue
             text = labels[i] if i < len(labels) else f"{mag:.3g} N"  # unlabelled: the magnitude
-            length = min(scale * mag, 2 * self.arrow_length)
-            if ends_here:
-                p, tip = p - f / mag * length, p
-            else:
-                tip = p + f / mag * length
+            tip = p + f / mag * self._length(mag)
             g = _add_geom(scene, int(mujoco.mjtGeom.mjGEOM_ARROW), ARROW_RGBA)
             if g is None:
                 return
