@@ -154,6 +154,32 @@ def _install(backend: str) -> None:
     os.environ["MUJOCO_GL"] = backend
 
 
+@functools.cache
+def arrow_reach() -> float:
+    """How far MuJoCo's renderer draws an arrow geom along its axis, per unit of ``size[2]``
+    (the length :func:`mujoco.mjv_connector` sets): measured once per process by drawing one
+    under an orthographic camera, then snapped to 1/2 or 1 within 5 %. MuJoCo 4.1's renderer
+    draws it to half (its head ends at ``size[2] / 2``), so the painter divides the length
+    it wants by this to draw it (the caption's "arrow L m = F N" holds on the frame)."""
+    px_per_m, length = 100, 3.0
+    xml = (f'<mujoco><visual><global offwidth="{4 * px_per_m}" offheight="{2 * px_per_m}"/>'
+           '</visual><worldbody><camera name="top" pos="0 0 10" projection="orthographic" '
+           'fovy="2"/></worldbody></mujoco>')
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    with mujoco.Renderer(m, 2 * px_per_m, 4 * px_per_m) as r:
+        r.update_scene(d, camera="top")
+        g = _add_geom(r.scene, int(mujoco.mjtGeom.mjGEOM_ARROW), (1, 1, 1, 1))
+        mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), 0.1, np.array([-length / 2, 0, 0]),
+                             np.array([length / 2, 0, 0]))
+        cols = np.flatnonzero((r.render().max(axis=2) > 10).any(axis=0))
+    if cols.size == 0:
+        return 1.0
+    reach = (cols.max() + 1 - cols.min()) / px_per_m / length
+    return next((k for k in (0.5, 1.0) if abs(reach - k) < 0.05 * k), float(reach))
+
+
 # --------------------------------------------------------------------------- specs and models
 
 
@@ -435,6 +461,7 @@ class Painter:
         m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
         m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
         gl_backend()
+        self.reach = arrow_reach()
         font = mujoco.mjtFontScale.mjFONTSCALE_100 if height <= 720 else mujoco.mjtFontScale.mjFONTSCALE_150
         try:
             self.renderer = mujoco.Renderer(m, height, width, font_scale=font)
@@ -655,6 +682,7 @@ class Painter:
             if g is None:
                 return
             mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), width, p, tip)
+            g.size[2] /= self.reach  # drawn from p to tip (arrow_reach)
             _label(scene, 0.5 * (p + tip), text)  # the text runs right of its point
 
     # --- ghost and paths -----------------------------------------------------------------

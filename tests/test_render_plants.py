@@ -164,7 +164,8 @@ def test_tip_arrow_lies_along_the_normal_with_the_recorded_force(gl, recs, name)
             painter.render(rec["qpos"][k], forces=scale * forces)
             tip = _arrows(painter)[0]
             p = np.asarray(painter.data.site(site).xpos)
-            start, axis, length = np.asarray(tip.pos), _axis(tip), float(tip.size[2])
+            start, axis = np.asarray(tip.pos), _axis(tip)
+            length = float(tip.size[2]) * painter.reach  # what MuJoCo draws (arrow_reach)
             np.testing.assert_allclose(axis, [0, 0, 1], atol=1e-4)
             # the Panda's arrow ends at the flange (its wrist lies above); the base's starts at the tip
             touch = start + length * axis if name == "panda_wipe" else start
@@ -209,3 +210,41 @@ def test_command_line_renders_the_edited_plants(gl, recs, tmp_path, capsys):
                                   "--width", str(W), "--height", str(H)])
         assert render.render_command(args) == 0, capsys.readouterr().err
         assert (tmp_path / f"{name}.mp4").stat().st_size > 0
+
+
+def _pixel(painter, x: np.ndarray) -> np.ndarray:
+    """(column, row) of world point ``x`` in the painter's last frame (its scene's camera)."""
+    cam = painter.renderer.scene.camera[0]
+    fwd, up = np.asarray(cam.forward, dtype=float), np.asarray(cam.up, dtype=float)
+    right = np.cross(fwd, up)
+    v = x - 0.5 * (np.asarray(cam.pos) + np.asarray(painter.renderer.scene.camera[1].pos))
+    tan_v = float(cam.frustum_top) / float(cam.frustum_near)
+    w, h = painter.renderer.width, painter.renderer.height
+    z = float(fwd @ v)
+    return np.array([w / 2 * (1 + (right @ v) / z / (tan_v * w / h)), h / 2 * (1 - (up @ v) / z / tan_v)])
+
+
+def test_the_drawn_arrow_spans_its_length(gl, recs):
+    """On the frame, the Panda's arrow runs from its tail (its length below the flange's
+    point) up into the flange: the pixels it covers span from the tail's projection to the
+    flange capsule's lowest point (its radius below the point, where the flange hides the
+    tip) to 3 px (MuJoCo's renderer draws an arrow geom to half its size, which the painter
+    makes up for: else the tail would lie half the length higher)."""
+    rec = recs["panda_wipe"]
+    spec = plant_spec_from_json(rec.metadata["plant"])
+    painter = render.Painter(spec, model=render.recording_model(rec), width=320, height=240,
+                             force_ref=5.0)
+    k = 60
+    try:
+        plain = painter.render(rec["qpos"][k]).astype(int)
+        drawn = painter.render(rec["qpos"][k], forces=rec["lambda_newton"][k], labels=[""])
+        p = np.asarray(painter.data.site("end_effector").xpos)
+        f = float(rec["lambda_newton"][k][0])
+        length = min(painter.arrow_length * f / 5.0, 2 * painter.arrow_length)
+        cap = float(painter.model.geom("link7_flange").size[0])  # m, the capsule's radius
+        top, bottom = _pixel(painter, p - [0, 0, cap]), _pixel(painter, p - [0, 0, length])
+    finally:
+        painter.close()
+    rows = np.flatnonzero((np.abs(drawn.astype(int) - plain).max(axis=2) > 30).any(axis=1))
+    assert bottom[1] - top[1] > 40  # a long arrow on the frame
+    assert abs(rows.min() - top[1]) < 3 and abs(rows.max() - bottom[1]) < 3
