@@ -97,6 +97,21 @@ def test_the_painters_model_is_the_one_the_run_compiled(recs, name, where):
     assert m.stat.extent == pytest.approx(bare.stat.extent, rel=1e-12) and m.stat.extent < 2
 
 
+def test_panda_ghost_lies_on_the_table(recs):
+    """The holonomic ghost: the free joints at q_ref, joint4 solved onto the plane (the
+    flange's height that of the plane's centre, to the 1e4 m sphere's 5e-7 m at 0.1 m)."""
+    rec = recs["panda_wipe"]
+    spec, plant = _plant(rec)
+    centre = spec.holonomic.surface.centre
+    for k in (0, 99):
+        q = render.holonomic_pose(plant, rec["qpos"][k], rec["q_ref"][k])
+        np.testing.assert_array_equal(q[plant.qadr[plant.free]], rec["q_ref"][k])
+        plant.data.qpos[:] = q
+        mujoco.mj_fwdPosition(plant.model, plant.data)
+        p = plant.data.site("end_effector").xpos
+        assert abs(p[2] - centre[2]) < 1e-6 and np.hypot(*(p[:2] - centre[:2])) < 0.1
+
+
 def test_mobile_ghost_follows_the_reference_kinematics(recs):
     """Explicit Euler of the diff drive along the reference wheel rates (xd = r/2 (thl + thr)
     cos psi, psid = r / (2 b) (thr - thl)), the free coordinates at q_ref, the tip on the floor."""
