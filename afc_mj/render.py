@@ -82,7 +82,8 @@ from .specs.errors import SpecError
 from .specs.plant import MobileConstraint, PlantSpec, plant_spec_from_json
 
 # Arrow length of the reference force, as a fraction of model.stat.extent: arms (the arrow
-# sits on the circle, inside the view) and rolling plants (seen from farther away).
+# sits on the circle, inside the view), rolling plants (seen from farther away) and mobile
+# plants (the tip's arrow beside an arm a third of the extent long).
 ARROW_FRACTION = {"holonomic": 0.2, "nonholonomic": 0.5, "mobile": 0.3}
 # translucent cyan: apart from every bundled plant's colours (the diff-drive robot is blue)
 GHOST_RGBA = (0.05, 0.9, 0.8, 0.5)
