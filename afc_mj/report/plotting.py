@@ -24,6 +24,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import Locator  # noqa: E402
 from PIL import Image  # noqa: E402
 from PIL.PngImagePlugin import PngInfo  # noqa: E402
 
@@ -62,16 +64,61 @@ _PNG_INFO = PngInfo()
 _PNG_INFO.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
 
 
+def _figure(**kwargs) -> Figure:
+    """A figure of its own Agg canvas at :data:`DPI`, constrained layout (outside pyplot: no
+    figure manager to make and destroy)."""
+    fig = Figure(dpi=DPI, layout="constrained", **kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+# Titles at their default place (y = 1) without matplotlib's search for a place above the
+# axes' decorations: the search measures every y axis once more at each of the constrained
+# layout's two passes and at the draw, and moves a title only above an x axis drawn on top or
+# a y offset text (``1e-6``, ``+1e3``). :func:`_render` draws with it and draws again with the
+# search when a figure has either of them, so every figure is the one matplotlib would draw.
+_FIXED_TITLES = {"axes.titley": 1.0}
+
+
+def _needs_title_search(fig) -> bool:
+    """After a draw: does any axes have a decoration a title may have to move above?"""
+    for ax in fig.axes:
+        for a in (ax, *ax.child_axes):
+            off = a.yaxis.offsetText
+            if off.get_visible() and off.get_text():
+                return True
+            if a.xaxis.get_visible() and (a.xaxis.get_ticks_position() in ("top", "unknown")
+                                          or a.xaxis.get_label_position() == "top"):
+                return True
+    return False
+
+
+def _render(build: Callable[[], Figure], path: Path) -> Path:
+    """``build()`` makes the figure (under :data:`RC`); drawn once and written by :func:`_save`
+    (a figure that needs matplotlib's title search is built and drawn again with it)."""
+    with plt.rc_context({**RC, **_FIXED_TITLES}):
+        fig = build()
+        fig.canvas.draw()
+        if not _needs_title_search(fig):
+            return _save(fig, path)
+        plt.close(fig)
+    with plt.rc_context(RC):
+        return _save(build(), path)
+
+
 def _save(fig, path: Path) -> Path:
     """Write ``fig`` as a PNG of its own size at :data:`DPI` (atomically) and close it.
 
-    One constrained layout and one draw: ``savefig`` lays out and draws a figure with a layout
-    engine twice (a dry run, then the real one), and ``bbox_inches="tight"`` would measure it a
-    third time for nothing (the constrained layout already keeps everything inside the figure)."""
+    One constrained layout and one draw (none if :func:`_render` has drawn it): ``savefig``
+    lays out and draws a figure with a layout engine twice (a dry run, then the real one), and
+    ``bbox_inches="tight"`` would measure it a third time for nothing (the constrained layout
+    already keeps everything inside the figure)."""
     try:
-        fig.set_dpi(DPI)
+        if fig.dpi != DPI:
+            fig.set_dpi(DPI)
         canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
-        canvas.draw()
+        if fig.stale:
+            canvas.draw()
         image = Image.fromarray(np.asarray(canvas.buffer_rgba()), "RGBA")
         with atomic_path(path) as tmp:
             image.save(tmp, format="png", pnginfo=_PNG_INFO, dpi=(DPI, DPI),
@@ -79,6 +126,42 @@ def _save(fig, path: Path) -> Path:
     finally:
         plt.close(fig)
     return path
+
+
+class _InView(Locator):
+    """The ticks of another locator that fall in the axis' view.
+
+    matplotlib updates every tick a locator returns at each pass of the constrained layout and
+    at the draw, and draws only those in view; a log axis' locators return a decade and more
+    beyond each end (some 30 minor ticks of 8 per decade). The formatters of a log axis label
+    each tick from its value and the view alone, so the ticks drawn are the same."""
+
+    def __init__(self, inner: Locator):
+        self.inner = inner
+
+    def set_axis(self, axis) -> None:
+        super().set_axis(axis)
+        self.inner.set_axis(axis)
+
+    def tick_values(self, vmin, vmax):
+        return self.inner.tick_values(vmin, vmax)
+
+    def __call__(self):
+        locs = np.asarray(self.inner())
+        if self.axis is None or not locs.size:
+            return locs
+        scale = self.axis.get_transform()
+        lo, hi = sorted(scale.transform(self.axis.get_view_interval()))
+        pad = 1e-6 * (hi - lo)  # matplotlib draws ticks within 1e-10 of the span outside
+        with np.errstate(all="ignore"):
+            x = np.asarray(scale.transform(locs), dtype=float)
+        return locs[(x >= lo - pad) & (x <= hi + pad)]
+
+
+def _log_ticks_in_view(axis) -> None:
+    """A log axis' major and minor locators limited to the view (:class:`_InView`)."""
+    axis.set_major_locator(_InView(axis.get_major_locator()))
+    axis.set_minor_locator(_InView(axis.get_minor_locator()))
 
 
 def _legend_below(fig, handles, labels) -> None:
@@ -90,13 +173,17 @@ def _legend_below(fig, handles, labels) -> None:
 def memberships(sets: FuzzyPartition, lo: float, hi: float, xlabel: str, title: str, path: Path) -> Path:
     """Membership functions of one input over ``[lo, hi]`` (Fig. 5(a), (b)); legend outside."""
     x = np.linspace(lo, hi, 801)
-    with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(7.5, 3.0), layout="constrained")
+
+    def build() -> Figure:
+        fig = _figure(figsize=(7.5, 3.0))
+        ax = fig.subplots()
         for i, m in enumerate(sets.memberships):
             ax.plot(x, m(x), label=m.label, **{**run_style(i), "lw": 1.6})
         ax.set(xlabel=xlabel, ylabel="membership (1)", title=title, ylim=(-0.02, 1.05), xlim=(lo, hi))
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
-        return _save(fig, path)
+        return fig
+
+    return _render(build, path)
 
 
 def _limits(t: np.ndarray, ys: Sequence[np.ndarray], skip: float) -> tuple[tuple[float, float] | None, bool]:
@@ -133,11 +220,11 @@ def series(recs: Sequence[Recording], labels: Sequence[str], key: str, column: i
         ref = np.full_like(t, desired_value, dtype=float)
     ylim, clipped = _limits(t, ys + ([ref] if ref is not None else []), STARTUP)
     widths = [3.0] + ([0.9] if clipped else []) + ([2.0] if ref is not None else [])
-    with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, len(widths), figsize=(2.6 * sum(widths) / 1.6 + 1.0, 3.2),
-                                 gridspec_kw={"width_ratios": widths}, layout="constrained",
-                                 squeeze=False)
-        axes = list(axes[0])
+
+    def build() -> Figure:
+        fig = _figure(figsize=(2.6 * sum(widths) / 1.6 + 1.0, 3.2))
+        axes = list(fig.subplots(1, len(widths), gridspec_kw={"width_ratios": widths},
+                                 squeeze=False)[0])
         ax = axes.pop(0)
         start = axes.pop(0) if clipped else None
         err_ax = axes.pop(0) if ref is not None else None
@@ -161,11 +248,14 @@ def series(recs: Sequence[Recording], labels: Sequence[str], key: str, column: i
                      np.full_like(ti, desired_value, dtype=float))
                 e = np.abs(y - r)
                 err_ax.semilogy(ti, np.where(e > 0, e, np.nan), **{**run_style(i), "lw": 1.0})
+            _log_ticks_in_view(err_ax.yaxis)
             err_ax.set(xlabel="t (s)", ylabel=error_label or f"|error| ({_unit(ylabel)})",
                        title="tracking error (log scale)", xlim=(t[0], t[-1]))
         handles, names = ax.get_legend_handles_labels()
         _legend_below(fig, handles, names)
-        return _save(fig, path)
+        return fig
+
+    return _render(build, path)
 
 
 def _unit(label: str) -> str:
@@ -178,8 +268,9 @@ def _unit(label: str) -> str:
 def path_xy(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path, *,
             x: int = 0, y: int = 1) -> Path:
     """Path of ``q[x], q[y]`` in the plane (Example 2: the contact point), start marked."""
-    with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(5.2, 5.2), layout="constrained")
+    def build() -> Figure:
+        fig = _figure(figsize=(5.2, 5.2))
+        ax = fig.subplots()
         for i, (rec, label) in enumerate(zip(recs, labels, strict=True)):
             q = rec["q"]
             ax.plot(q[:, x], q[:, y], label=label, **run_style(i))
@@ -189,14 +280,17 @@ def path_xy(recs: Sequence[Recording], labels: Sequence[str], title: str, path: 
         ax.set_aspect("equal", adjustable="datalim")
         handles, names = ax.get_legend_handles_labels()
         _legend_below(fig, handles, names)
-        return _save(fig, path)
+        return fig
+
+    return _render(build, path)
 
 
 def slip(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Path) -> Path:
     """Slip speed ``|v_contact|`` of each rolling contact (as the metrics table measures it),
     on a log scale, each contact named by its geom pair."""
-    with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(7.5, 3.2), layout="constrained")
+    def build() -> Figure:
+        fig = _figure(figsize=(7.5, 3.2))
+        ax = fig.subplots()
         k_style = 0
         for rec, label in zip(recs, labels, strict=True):
             speeds = per_contact_norm(rec["slip"])
@@ -208,8 +302,11 @@ def slip(recs: Sequence[Recording], labels: Sequence[str], title: str, path: Pat
                 ax.semilogy(rec["t"], np.where(s > 0, s, np.nan), label=name,
                             **{**run_style(k_style), "lw": 1.0})
                 k_style += 1
+        _log_ticks_in_view(ax.yaxis)
         ax.set(xlabel="t (s)", ylabel="slip speed (m/s, log scale)", title=title,
                xlim=(recs[0]["t"][0], recs[0]["t"][-1]))
         handles, names = ax.get_legend_handles_labels()
         _legend_below(fig, handles, names)
-        return _save(fig, path)
+        return fig
+
+    return _render(build, path)
