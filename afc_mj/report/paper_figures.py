@@ -154,6 +154,22 @@ def figure_count(example: str) -> int:
     return len(PLANS[example](Path()))
 
 
+def _weight(fig: Figure) -> tuple[int, int]:
+    """What a figure costs to draw, roughly: its panels first (the axes, their ticks and the
+    layout take most of the time), then its curves."""
+    fn, args, kwargs = fig
+    runs = sum(len(a.cases) for a in args if isinstance(a, _Runs))
+    panels = 1 + (kwargs.get("desired") is not None) + (kwargs.get("secondary") is not None)
+    return panels, runs
+
+
+def figure_order(example: str) -> list[int]:
+    """The indices of ``example``'s figures, the longest to draw first (a pool that takes them
+    in this order ends with short ones)."""
+    plan = PLANS[example](Path())
+    return sorted(range(len(plan)), key=lambda i: _weight(plan[i]), reverse=True)
+
+
 def draw_figure(example: str, index: int, recs: Mapping[str, Recording], out: Path) -> Path:
     """Figure ``index`` of ``example``'s plan into ``out``; reads only the cases it names."""
     fn, args, kwargs = PLANS[example](out)[index]

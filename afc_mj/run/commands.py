@@ -96,17 +96,37 @@ class _Recordings(dict):
         return rec
 
 
-def _figures_job(args) -> str:
-    """Worker: draw figure ``index`` of example ``name`` from the recordings in its folder."""
-    name, folder, index = args
+# A figure worker's recordings, by folder, each loaded once for all the figures it draws
+# (a figure reads two or three cases; a worker lives for one command's figures).
+_WORKER_RECORDINGS: dict[Path, _Recordings] = {}
+
+
+def _draw(name: str, folder: Path, index: int, recordings: dict[Path, _Recordings]) -> str:
     from ..report.paper_figures import draw_figure
 
-    return str(draw_figure(name, index, _Recordings(folder), folder / "figures"))
+    recs = recordings.get(folder)
+    if recs is None:
+        recs = recordings[folder] = _Recordings(folder)
+    return str(draw_figure(name, index, recs, folder / "figures"))
+
+
+def _figures_job(args) -> str:
+    """Worker: draw figure ``index`` of example ``name`` from the recordings in its folder."""
+    return _draw(*args, _WORKER_RECORDINGS)
+
+
+def _figures_worker_init() -> None:
+    worker_init()
+    _WORKER_RECORDINGS.clear()
 
 
 class _Figures:
     """The paper's figures, one job per figure, drawn in a process pool of ``jobs`` workers
     while the simulations of the next example run (or here, one after the other, with one job).
+    The figures of an example are submitted longest first
+    (:func:`afc_mj.report.paper_figures.figure_order`), so that the last ones, drawn when
+    nothing else runs, are short and the workers end together; each worker loads a recording
+    once for all its figures.
 
     Each figure is written atomically (:func:`afc_mj.files.atomic_path`); on an error or an
     interruption the figures not started are cancelled and those being drawn are finished (a
@@ -119,17 +139,26 @@ class _Figures:
         self.report = report
         self.pool: ProcessPoolExecutor | None = None
         self.drawn: list[tuple[str, Path, list]] = []
+        self.recordings: dict[Path, _Recordings] = {}  # the figures drawn here (one job)
+
+    @staticmethod
+    def prepare() -> None:
+        """Import the figures' modules (matplotlib) here, before the pool forks, so that its
+        workers start with them; :func:`_run_examples` calls it while the first example's runs
+        go on, rather than between the examples' runs."""
+        from ..report import paper_figures  # noqa: F401
 
     def submit(self, name: str, folder: Path) -> None:
-        # Imported here, before the pool forks, so that its workers start with matplotlib.
-        from ..report.paper_figures import figure_count
+        self.prepare()
+        from ..report.paper_figures import figure_order
 
-        work = [(name, folder, i) for i in range(figure_count(name))]
+        work = [(name, folder, i) for i in figure_order(name)]
         if self.workers <= 1:
-            self.drawn.append((name, folder, [_figures_job(w) for w in work]))
+            self.drawn.append((name, folder, [_draw(*w, self.recordings) for w in work]))
             return
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(max_workers=self.workers, initializer=worker_init)
+            self.pool = ProcessPoolExecutor(max_workers=self.workers,
+                                            initializer=_figures_worker_init)
         self.drawn.append((name, folder, [self.pool.submit(_figures_job, w) for w in work]))
 
     def __enter__(self) -> _Figures:
@@ -226,6 +255,20 @@ def _to_simulate(runs: list[RunSpec], name: str, *, duration, engine, manifest) 
     return {r.plant.kind for r, (k, _) in zip(runs, keys, strict=True) if k not in reuse}
 
 
+def _then(report: Reporter | None, action) -> Reporter:
+    """``report``, and ``action()`` once, after the first message (a run finished or kept: the
+    runs' workers have started)."""
+    pending = [action]
+
+    def wrapped(msg: str) -> None:
+        if report:
+            report(msg)
+        while pending:
+            pending.pop()()
+
+    return wrapped
+
+
 def _simulate_example(name: str, out: Path, *, duration, jobs, report, engine, manifest):
     runs = paper_runs(name)
     folder = out / name
@@ -246,10 +289,13 @@ def _run_examples(names: list[str], out: Path, *, duration, plots, jobs, report,
     rows: list[dict] = []
     try:
         with _Figures(jobs, report) as figures:
-            for name, needed in zip(names, kinds, strict=True):
+            for k, (name, needed) in enumerate(zip(names, kinds, strict=True)):
                 if (jobs or os.cpu_count() or 1) > 1:  # else the runs load them here anyway
                     kernels.need(needed)
-                rows += _simulate_example(name, out, duration=duration, jobs=jobs, report=report,
+                # matplotlib is imported while the first example's runs go on
+                says = _then(report, figures.prepare) if plots and k == 0 and \
+                    figures.workers > 1 else report
+                rows += _simulate_example(name, out, duration=duration, jobs=jobs, report=says,
                                           engine=engine, manifest=manifest)
                 if plots:
                     figures.submit(name, out / name)
