@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.mathtext import MathTextParser  # noqa: E402
 from matplotlib.ticker import Locator  # noqa: E402
 from PIL import Image  # noqa: E402
 from PIL.PngImagePlugin import PngInfo  # noqa: E402
@@ -64,11 +65,19 @@ _PNG_INFO = PngInfo()
 _PNG_INFO.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
 
 
+# One mathtext parser for every figure: Agg gives each renderer (each figure) its own, and
+# the parser caches its layouts per parser, so each figure would parse its log axes' labels
+# ($10^{-3}$, ...) again (about 5 ms each, the same 14 or so in every figure).
+_MATHTEXT = MathTextParser("path")
+
+
 def _figure(**kwargs) -> Figure:
     """A figure of its own Agg canvas at :data:`DPI`, constrained layout (outside pyplot: no
-    figure manager to make and destroy)."""
+    figure manager to make and destroy), sharing :data:`_MATHTEXT`."""
     fig = Figure(dpi=DPI, layout="constrained", **kwargs)
-    FigureCanvasAgg(fig)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    if isinstance(getattr(renderer, "mathtext_parser", None), MathTextParser):
+        renderer.mathtext_parser = _MATHTEXT
     return fig
 
 
