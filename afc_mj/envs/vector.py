@@ -463,7 +463,7 @@ class VectorLearningEnv(VectorEnv):
         self.rolling = plant.spec.kind == "nonholonomic"
         self._groups = [_Group(mjbatch.Batch(lean, int(hi - lo), 1), int(lo), int(hi), self.rolling)
                         for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
-        self._pool = (ThreadPoolExecutor(self.nthread, thread_name_prefix="afc-vector")
+        self._pool = (ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="afc-vector")
                       if self.nthread > 1 else None)
         b = self._groups[0].batch
 
@@ -584,10 +584,12 @@ class VectorLearningEnv(VectorEnv):
         for g in self._groups:
             rows = np.flatnonzero(stepping[g.lo:g.hi])
             g.ctrl[np.ix_(rows, self._act)] = tau[g.lo + rows]
-        if self._pool is None:
+        # the first group in this thread, the others in the pool's
+        futures = [self._pool.submit(self._simulate, g) for g in self._groups[1:]]
+        try:
             self._simulate(self._groups[0])
-        else:
-            for fut in [self._pool.submit(self._simulate, g) for g in self._groups]:
+        finally:
+            for fut in futures:
                 fut.result()
         self._steps[stepping] += 1
         faulted = stepping & (self._fault[:, 0] != RUNNING)
