@@ -13,10 +13,12 @@ with free velocities ``zd`` the null-space basis with ``R[free] = I`` is
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
+
+from ..specs.errors import SpecError
 
 
 class GeometryError(ValueError):
@@ -33,6 +35,34 @@ def efc_jacobian(model: mujoco.MjModel, data: mujoco.MjData, rows: np.ndarray) -
         adr, nnz = data.efc_J_rowadr[r], data.efc_J_rownnz[r]
         out[k, data.efc_J_colind[adr:adr + nnz]] = data.efc_J[adr:adr + nnz]
     return out
+
+
+def project_rows(model: mujoco.MjModel, data: mujoco.MjData, rows: Callable[[], np.ndarray],
+                 vadr: np.ndarray, qadr: np.ndarray, dep: np.ndarray, *, tol: float,
+                 source: str, field: str, iterations: int = 50) -> None:
+    """Newton on equality rows for the coordinates ``dep`` (indices in ``q``), every other
+    coordinate fixed: after each ``mj_fwdPosition``, ``rows()`` gives the rows of ``efc_*``,
+    and ``q_dep -= J_dep^-1 efc_pos`` until ``max |efc_pos| < tol`` (the rows' units).
+    ``vadr``/``qadr``: ``q``'s addresses in ``qvel``/``qpos``. Raises :class:`SpecError`
+    naming ``source`` and ``field`` when ``J_dep`` is singular or ``iterations`` do not get
+    there."""
+    r = np.zeros(0)
+    for _ in range(iterations):
+        mujoco.mj_fwdPosition(model, data)
+        found = rows()
+        r = data.efc_pos[found]
+        if np.abs(r).max() < tol:
+            return
+        J = efc_jacobian(model, data, found)[:, vadr]
+        try:
+            step = np.linalg.solve(J[:, dep], r)
+        except np.linalg.LinAlgError:
+            raise SpecError(f"{source}: {field}: cannot put the initial state on the "
+                            "constraint: J2 is singular there") from None
+        data.qpos[qadr[dep]] -= step
+    raise SpecError(f"{source}: {field}: cannot put the initial state on the constraint "
+                    f"(|residual| = {np.abs(r).max():.3g} after {iterations} Newton steps): is "
+                    "the constraint reachable from these free coordinates?")
 
 
 def _split(n: int, free: Sequence[int]) -> np.ndarray:

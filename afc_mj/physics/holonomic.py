@@ -18,7 +18,7 @@ from ..protocols import DiagnosticField, Fault
 from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..tasks import Task
-from .geometry import GeometryError, efc_jacobian, holonomic_L
+from .geometry import GeometryError, efc_jacobian, holonomic_L, project_rows
 from .mjplant import MjPlant, PlantWarning, element_id
 
 _EQ_ROWS = {
@@ -252,24 +252,14 @@ class HolonomicPlant(HolonomicReadings, MjPlant):
 
     def _project(self, source: str, field: str, iterations: int = 50) -> None:
         """Solve ``phi(q) = 0`` for the dependent coordinates (Newton), free ones fixed."""
-        m, d = self.model, self.data
-        dep = np.setdiff1d(np.arange(self.n), self.free)
-        for _ in range(iterations):
-            mujoco.mj_fwdPosition(m, d)
+
+        def rows() -> np.ndarray:
             self._find_rows()
-            r = d.efc_pos[self._rows]
-            if np.abs(r).max() < 1e-13:
-                return
-            J = efc_jacobian(m, d, self._rows)[:, self.vadr]
-            try:
-                step = np.linalg.solve(J[:, dep], r)
-            except np.linalg.LinAlgError:
-                raise SpecError(f"{source}: {field}: cannot put the initial state on the "
-                                "constraint: J2 is singular there") from None
-            d.qpos[self.qadr[dep]] -= step
-        raise SpecError(f"{source}: {field}: cannot put the initial state on the constraint "
-                        f"(|residual| = {np.abs(r).max():.3g} after {iterations} Newton steps): is "
-                        "the constraint reachable from these free coordinates?")
+            return self._rows
+
+        project_rows(self.model, self.data, rows, self.vadr, self.qadr,
+                     np.setdiff1d(np.arange(self.n), self.free), tol=1e-13, source=source,
+                     field=field, iterations=iterations)
 
     def _complete_velocity(self) -> None:
         """Dependent velocities with ``efc_J qd = d target/dt`` at ``t = 0`` (manifold (5))."""

@@ -39,7 +39,7 @@ from ..protocols import DiagnosticField, Fault
 from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..tasks import Task
-from .geometry import GeometryError, efc_jacobian, holonomic_L
+from .geometry import GeometryError, efc_jacobian, holonomic_L, project_rows
 from .holonomic import PARTITION_COND_MAX, constraint_warnings
 from .mjcf import compile_plant, plant_edits
 from .mjplant import PlantWarning, element_id
@@ -189,25 +189,9 @@ class MobilePlant(NonholonomicPlant):
     def project(self, source: str, field: str, iterations: int = 50) -> None:
         """Solve the holonomic rows for the dependent actuated coordinates (Newton), every
         other coordinate fixed."""
-        m, d = self.model, self.data
-        dep = self.dependent
-        r = np.zeros(0)
-        for _ in range(iterations):
-            mujoco.mj_fwdPosition(m, d)
-            rows = equality_rows(d, self.eq_ids)
-            r = d.efc_pos[rows]
-            if np.abs(r).max() < NEWTON_TOL:
-                return
-            J = efc_jacobian(m, d, rows)[:, self.vadr]
-            try:
-                step = np.linalg.solve(J[:, dep], r)
-            except np.linalg.LinAlgError:
-                raise SpecError(f"{source}: {field}: cannot put the initial state on the "
-                                "constraint: J2 is singular there") from None
-            d.qpos[self.qadr[dep]] -= step
-        raise SpecError(f"{source}: {field}: cannot put the initial state on the constraint "
-                        f"(|residual| = {np.abs(r).max():.3g} after {iterations} Newton steps): is "
-                        "the constraint reachable from these free coordinates?")
+        project_rows(self.model, self.data, lambda: equality_rows(self.data, self.eq_ids),
+                     self.vadr, self.qadr, self.dependent, tol=NEWTON_TOL, source=source,
+                     field=field, iterations=iterations)
 
     def _complete_velocity(self, source: str) -> None:
         """``qd = R L_zeta zetad1``: the free velocities kept, the others on both constraints."""
