@@ -49,13 +49,13 @@ class GeometryProbe:
 # these diverge.
 BOUNDS = {"arm_circle": 0.8, "wheel": 1.0 + 1e-9, "three_link_arm": 0.1, "diff_drive": 0.05,
           "arm_ring": 0.8,  # the ring: arm_circle's arm pressing on contact, same PD sag
-          "panda_wipe": 0.7}
+          "panda_wipe": 0.7,
+          # the shoulder's PD sag under the arm's weight, 0.0495 rad measured (the built-in
+          # pd law's own: 0.0495 rad over the same 2 s)
+          "mobile_manipulator": 0.06}
 
 
-# Bundled plants README's MyPD does not drive: a mobile plant takes one command per actuated
-# coordinate zeta (wheels and arm), and MyPD returns a force on every joint or on the free
-# coordinates only; tests/test_mobile_manipulator.py runs its laws.
-NOT_FOR_MYPD = {"mobile_manipulator"}
+NOT_FOR_MYPD: set[str] = set()  # bundled plants README's MyPD does not drive: none
 
 
 def test_every_bundled_plant_is_covered():
