@@ -30,6 +30,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -128,7 +129,8 @@ def main(argv=None) -> int:
         "load_before": load_before, "load_after": load_after, "cpus": os.cpu_count(),
         "machine": platform.machine(), "python": platform.python_version(),
         "mujoco": mujoco.__version__, "gymnasium": gym.__version__, "numpy": np.__version__,
-        "command": "python experiments/vector_env_bench.py" + (" --quick" if args.quick else ""),
+        "command": " ".join(["python experiments/vector_env_bench.py", *(argv if argv is not None
+                                                                        else sys.argv[1:])]),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
