@@ -68,7 +68,7 @@ _PNG_INFO.add_text("Software", f"Matplotlib version{matplotlib.__version__}, htt
 # One mathtext parser for every figure: Agg gives each renderer (each figure) its own, and
 # the parser caches its layouts per parser, so each figure would parse its log axes' labels
 # ($10^{-3}$, ...) again (about 5 ms each, the same 14 or so in every figure).
-_MATHTEXT = MathTextParser("path")
+_MATHTEXT: MathTextParser | None = MathTextParser("path")
 
 
 def _figure(**kwargs) -> Figure:
@@ -76,7 +76,8 @@ def _figure(**kwargs) -> Figure:
     figure manager to make and destroy), sharing :data:`_MATHTEXT`."""
     fig = Figure(dpi=DPI, layout="constrained", **kwargs)
     renderer = FigureCanvasAgg(fig).get_renderer()
-    if isinstance(getattr(renderer, "mathtext_parser", None), MathTextParser):
+    if _MATHTEXT is not None and isinstance(getattr(renderer, "mathtext_parser", None),
+                                            MathTextParser):
         renderer.mathtext_parser = _MATHTEXT
     return fig
 
@@ -143,7 +144,8 @@ class _InView(Locator):
     matplotlib updates every tick a locator returns at each pass of the constrained layout and
     at the draw, and draws only those in view; a log axis' locators return a decade and more
     beyond each end (some 30 minor ticks of 8 per decade). The formatters of a log axis label
-    each tick from its value and the view alone, so the ticks drawn are the same."""
+    each tick from its value and the view alone, and the view is the inner locator's (its
+    ``nonsingular`` and ``view_limits``), so the ticks drawn are the same."""
 
     def __init__(self, inner: Locator):
         self.inner = inner
@@ -154,6 +156,16 @@ class _InView(Locator):
 
     def tick_values(self, vmin, vmax):
         return self.inner.tick_values(vmin, vmax)
+
+    # The autoscaling asks the major locator for these (a log axis widens to whole decades).
+    def nonsingular(self, v0, v1):
+        return self.inner.nonsingular(v0, v1)
+
+    def view_limits(self, vmin, vmax):
+        return self.inner.view_limits(vmin, vmax)
+
+    def set_params(self, **kwargs) -> None:
+        self.inner.set_params(**kwargs)
 
     def __call__(self):
         locs = np.asarray(self.inner())
