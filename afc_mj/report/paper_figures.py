@@ -10,6 +10,7 @@ of a process pool per figure) from recordings loaded on demand.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -25,6 +26,7 @@ from ..specs.toml import load_plant
 from . import plotting as P
 
 
+@functools.cache  # a case's two membership figures read it (the paper's cases are constants)
 def controller_partitions(case_name: str):
     """The first position and velocity partitions of the approximator of ``case_name``."""
     case = paper.case(case_name)
