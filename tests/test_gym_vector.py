@@ -290,6 +290,9 @@ def test_bad_input_is_one_line_and_changes_nothing(tmp_path, monkeypatch):
         np.testing.assert_array_equal(o, o1)
         np.testing.assert_array_equal(r, r1)
     assert list(tmp_path.iterdir()) == []
+    env.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        env.step(a[0])
 
 
 def test_the_lean_model_keeps_every_geom_that_weighs(tmp_path):

@@ -542,6 +542,8 @@ class VectorLearningEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
+        if self.closed:
+            raise RuntimeError("the vector env is closed")
         N = self.num_envs
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
@@ -572,6 +574,8 @@ class VectorLearningEnv(VectorEnv):
         return self._obs.copy(), info
 
     def step(self, actions):
+        if self.closed:
+            raise RuntimeError("the vector env is closed")
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = self._action(actions)
