@@ -26,8 +26,8 @@ those lanes); ``model_error`` > 0 is refused (every lane would need its own plan
 on one template :class:`LearningEnv` whose integration state (``mj_getState``) is then copied
 into the lane: the reset observation and ``info`` are the single environment's by construction.
 
-**info**: a dict of arrays ``(N, ...)`` with a ``_key`` mask each (all True), as Gymnasium's
-vector environments give: ``t``, ``lambda``, ``fault`` (an object array: None, or the single
+**info**: a dict of arrays ``(N, ...)`` with a ``_key`` mask each (every lane after a step; the
+lanes reset after a reset), as Gymnasium's vector environments give: ``t``, ``lambda``, ``fault`` (an object array: None, or the single
 environment's dict with ``cause``, ``t``, ``detail``), the reward's parts and costs,
 ``constraint_violation``, ``diverged``, ``action_scale``, and ``model_scale`` (``{}``).
 
