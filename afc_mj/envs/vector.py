@@ -27,9 +27,10 @@ on one template :class:`LearningEnv` whose integration state (``mj_getState``) i
 into the lane: the reset observation and ``info`` are the single environment's by construction.
 
 **info**: a dict of arrays ``(N, ...)`` with a ``_key`` mask each (every lane after a step; the
-lanes reset after a reset), as Gymnasium's vector environments give: ``t``, ``lambda``, ``fault`` (an object array: None, or the single
-environment's dict with ``cause``, ``t``, ``detail``), the reward's parts and costs,
-``constraint_violation``, ``diverged``, ``action_scale``, and ``model_scale`` (``{}``).
+lanes reset after a reset), as Gymnasium's vector environments give: ``t``, ``lambda``,
+``fault`` (an object array: None, or the single environment's dict with ``cause``, ``t``,
+``detail``), the reward's parts and costs, ``constraint_violation``, ``diverged``,
+``action_scale``, and ``model_scale`` (``{}``).
 
 **Exactness**: MuJoCo's state is bit-identical to a loop of ``mj_step`` per lane (the batch's
 guarantee), so for the same seeds and actions every lane's ``q``, ``qd``, faults, divergence,
