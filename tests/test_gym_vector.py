@@ -220,7 +220,8 @@ def test_disturbance_scale_matches_the_single_env():
     opts = {"disturbance_scale": 3.0}
     np.testing.assert_array_equal(vec.reset(seed=2, options=opts)[0],
                                   ref.reset(seed=2, options=opts)[0])
-    _assert_lanes_equal(vec, ref, 15, _actions(15, 2, seed=4),
+    # past the truncation at 20 steps: the autoresets take the nominal disturbance again
+    _assert_lanes_equal(vec, ref, 30, _actions(30, 2, seed=4),
                         vec.unwrapped.layout["force_err"].start)
 
 

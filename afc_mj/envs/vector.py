@@ -359,6 +359,7 @@ class _Group:
         else:
             self.qfrc_c, self.ten_J = batch.bind("qfrc_constraint"), batch.bind("ten_J")
             self.ten_len, self.nefc = batch.bind("ten_length"), batch.bind("nefc")
+        self.args: tuple | None = None  # the kernel's arguments (VectorLearningEnv._kernel_args)
         self.physics = 0  # control periods simulated
         self.errors: dict[int, str] = {}  # MuJoCo's message per lane it raised in
 
@@ -654,21 +655,28 @@ class VectorLearningEnv(VectorEnv):
                 ids = np.flatnonzero(run).astype(np.int32)
 
     def _kernel(self, g: _Group, measure: bool, apply: bool) -> int:
+        if g.args is None:
+            g.args = self._kernel_args(g)
+        return (_rolling_period if self.rolling else _period)(measure, apply, *g.args)
+
+    def _kernel_args(self, g: _Group) -> tuple:
+        """The kernel's arguments after ``measure, apply`` for group ``g``: views of the per-lane
+        arrays (made once: the arrays stay in place, but ``self._dist``, which grows with each
+        new disturbance, and then clears every group's ``args``)."""
         c, sl = self._cfg, slice(g.lo, g.hi)
         if self.rolling:
-            return _rolling_period(
-                measure, apply, self._run[sl], self._ksteps[sl], self._fault[sl], g.state,
-                g.warning, self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"], c["nv"],
-                g.sensordata, c["sens_adr"], g.cdof, g.subcom, c["root"], c["chain"],
-                self._qd_start[sl], self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"],
-                self._dist, self._dist_idx[sl])
-        return _period(measure, apply, self._run[sl], self._ksteps[sl], self._fault[sl], g.state,
-                       g.warning, self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"],
-                       c["nv"], g.nefc, g.qfrc_c, g.ten_J, g.ten_len, c["tendon"], c["rowadr"],
-                       c["nnz"], c["colind"], c["lsq"], c["target"], c["len0"], c["eqd0"],
-                       self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"], self._dist,
-                       self._dist_idx[sl], self.measured, self._J_start[sl], self._len_start[sl],
-                       self._nefc_start[sl], c["dep"], PARTITION_COND_MAX)
+            return (self._run[sl], self._ksteps[sl], self._fault[sl], g.state, g.warning,
+                    self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"], c["nv"],
+                    g.sensordata, c["sens_adr"], g.cdof, g.subcom, c["root"], c["chain"],
+                    self._qd_start[sl], self._lam[sl], self._viol[sl], c["qfrc0"], c["vadr"],
+                    self._dist, self._dist_idx[sl])
+        return (self._run[sl], self._ksteps[sl], self._fault[sl], g.state, g.warning,
+                self._warn0[sl], c["warn_ids"], c["qpos0"], c["nq"], c["qvel0"], c["nv"], g.nefc,
+                g.qfrc_c, g.ten_J, g.ten_len, c["tendon"], c["rowadr"], c["nnz"], c["colind"],
+                c["lsq"], c["target"], c["len0"], c["eqd0"], self._lam[sl], self._viol[sl],
+                c["qfrc0"], c["vadr"], self._dist, self._dist_idx[sl], self.measured,
+                self._J_start[sl], self._len_start[sl], self._nefc_start[sl], c["dep"],
+                PARTITION_COND_MAX)
 
     def _stacked(self, name: str) -> np.ndarray:
         """A bound field of every lane, ``(N, ...)``."""
@@ -700,6 +708,8 @@ class VectorLearningEnv(VectorEnv):
             table = np.array([d(k * self.dt) for k in range(self._K)]).reshape(self._K, -1)
             self._dist = np.ascontiguousarray(np.concatenate([self._dist, table[None]]))
             self._dists[spec] = len(self._dists)
+            for g in self._groups:
+                g.args = None
         return self._dists[spec]
 
     def _reset_lanes(self, lanes, seeds, options) -> list[dict]:
