@@ -8,6 +8,8 @@ the reference: the same figure drawn with matplotlib's defaults, pixel for pixel
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -87,6 +89,14 @@ def test_a_log_axis_draws_the_same_ticks_from_fewer(tmp_path):
     fewer, fewer_locs = draw(True)
     assert np.array_equal(every, fewer)
     assert fewer_locs[0] <= every_locs[0] and fewer_locs[1] < every_locs[1]
+
+
+@pytest.mark.parametrize("example", list(F.PLANS))
+def test_the_figures_longest_first_are_every_figure_once(example):
+    order = F.figure_order(example)
+    assert sorted(order) == list(range(F.figure_count(example)))
+    weights = [F._weight(F.PLANS[example](Path())[i]) for i in order]
+    assert weights == sorted(weights, reverse=True)
 
 
 def test_run_paper_writes_every_documented_file_and_whole_figures(tmp_path):
