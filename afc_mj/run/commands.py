@@ -139,7 +139,7 @@ class _Figures:
         self.report = report
         self.pool: ProcessPoolExecutor | None = None
         self.drawn: list[tuple[str, Path, list]] = []
-        self.recordings: dict[Path, _Recordings] = {}  # the figures drawn here (one job)
+        self.recordings: dict[Path, _Recordings] = {}  # those drawn here (``jobs=1``)
 
     @staticmethod
     def prepare() -> None:
@@ -256,8 +256,8 @@ def _to_simulate(runs: list[RunSpec], name: str, *, duration, engine, manifest) 
 
 
 def _then(report: Reporter | None, action) -> Reporter:
-    """``report``, and ``action()`` once, after the first message (a run finished or kept: the
-    runs' workers have started)."""
+    """``report``, and ``action()`` once, after the first message: a run finished (the runs'
+    workers go on meanwhile), or the runs an earlier command left complete (before any run)."""
     pending = [action]
 
     def wrapped(msg: str) -> None:
