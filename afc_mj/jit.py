@@ -31,6 +31,7 @@ KERNEL_SOURCES = (
     "control/compiled.py",
     "run/fast.py",
     "run/batch_kernels.py",
+    "envs/vector_kernels.py",
     "physics/geometry.py",
     "physics/holonomic.py",
     "physics/mjcf.py",

@@ -4,7 +4,8 @@ names (``from x import _name`` or ``x._name``).
 The graph is read from the source with ``ast``: every ``import``/``from ... import`` of an
 ``afc_mj`` module, at module level and inside functions alike (a function-level import is a
 dependency too, only a later one). A cycle is a strongly connected component of more than one
-module (Tarjan's algorithm).
+module (Tarjan's algorithm). A private attribute read (``obj._name``) counts as another
+module's private state when the reading module never defines that name itself.
 """
 
 from __future__ import annotations
@@ -102,3 +103,38 @@ def test_no_private_name_is_imported_from_another_module(name):
     private = [f"{t}.{n}" for t, n in _imports(name, mods[name], mods)
                if n is not None and n.startswith("_") and not n.startswith("__")]
     assert private == [], f"{name} imports private names {private}"
+
+
+def _private_reads(path: Path) -> list[str]:
+    """``x._name`` reads in ``path`` of a private attribute the module itself never defines
+    (assigns, or names as a function, class or argument): another module's private state.
+    ``self._name`` and ``cls._name`` are the module's own."""
+    tree = ast.parse(path.read_text())
+    own = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            own.add(node.name)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            own.add(node.attr)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            own.add(node.id)
+        elif isinstance(node, ast.arg):
+            own.add(node.arg)
+    found = []
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
+                and not node.attr.startswith("__") and node.attr not in own
+                and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+            found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+@pytest.mark.parametrize("name", sorted(_modules()))
+def test_no_module_reads_another_modules_private_attributes(name):
+    assert _private_reads(_modules()[name]) == []
+
+
+def test_the_private_read_finder_finds_one(tmp_path):
+    p = tmp_path / "m.py"
+    p.write_text("def f(a):\n    return a._secret + a._own\n\ndef g(b):\n    b._own = 1\n")
+    assert _private_reads(p) == ["m.py:2: a._secret"]

@@ -52,15 +52,15 @@ def _encode_approximator(approx) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
     kind = type(approx)
     if kind is PartitionedFuzzyApproximator or kind is PartitionedRBFApproximator:
         rows, table = [], []
-        for idx, partition in (*zip(approx._pos_idx, approx._pos_sets, strict=True),
-                               *zip(approx._vel_idx, approx._vel_sets, strict=True)):
+        positions, velocities = approx.position_partitions, approx.velocity_partitions
+        for idx, partition in (*positions, *velocities):
             table.append((int(idx), len(rows), len(partition)))
             rows += [(_SHAPES[m.shape], float(m.center), float(m.slope))
                      for m in partition.memberships]
         inputs = np.array(table, dtype=np.int64).reshape(-1, 3)
         coef = np.array(rows, dtype=float).reshape(-1, 3)
-        rules_m = int(np.prod([len(s) for s in approx._pos_sets]))
-        rules_v = int(np.prod([len(s) for s in approx._vel_sets] or [1]))
+        rules_m = int(np.prod([len(s) for _, s in positions]))
+        rules_v = int(np.prod([len(s) for _, s in velocities] or [1]))
         if rules_m != approx.rules_m or rules_m * rules_v != approx.rules_c:
             raise ValueError("inconsistent fuzzy approximator: rule counts do not match its sets")
         spec[K.SPEC_KIND] = K.FUZZY
@@ -71,8 +71,8 @@ def _encode_approximator(approx) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
         for block, offset in (("M", K.SPEC_START_M), ("C", K.SPEC_START_C), ("G", K.SPEC_START_G)):
             if block in approx.block_index:
                 spec[offset] = approx.block_index[block].start
-        spec[K.SPEC_N_POS] = len(approx._pos_sets)
-        spec[K.SPEC_N_VEL] = len(approx._vel_sets)
+        spec[K.SPEC_N_POS] = len(positions)
+        spec[K.SPEC_N_VEL] = len(velocities)
         spec[K.SPEC_MAX_SETS] = int(inputs[:, 2].max())
         spec[K.SPEC_UNNORMALIZED] = int(kind is PartitionedRBFApproximator)
         return spec, inputs, coef, approx.n_out

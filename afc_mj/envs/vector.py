@@ -78,17 +78,17 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
 from mujoco import batch as mjbatch
-from numba import njit, vectorize
+from numba import vectorize
 
 from ..physics.geometry import GeometryError, holonomic_L
 from ..physics.holonomic import PARTITION_COND_MAX
 from ..physics.mjcf import plant_mjspec
 from ..physics.mjplant import BAD_WARNINGS
-from ..physics.readers import contact_reading, tendon_force
-from ..run.batch_kernels import LOST_CONTACT, RUNNING, SINGULAR, WARNING, healthy
+from ..run.batch_kernels import LOST_CONTACT, RUNNING, SINGULAR, WARNING
 from ..run.batched import unbatchable
 from ..tasks import Task
 from .learning import LearningEnv, learning_env
+from .vector_kernels import holonomic_period, rolling_period
 
 NTHREAD = 2  # threads of the batch: the project's 2-core machine
 MUJOCO_ERROR = -1  # fault code of a lane MuJoCo raised an error in (the batch's SimulationError)
@@ -101,137 +101,6 @@ def _exp(x):
     # math.exp as numba compiles it: the single environment's math.exp bit for bit (numpy's exp
     # is not: its SIMD loop differs in the last bit for a few % of arguments)
     return math.exp(x)
-
-
-@njit(nogil=True)
-def _period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qpos0, nq, qvel0,
-            nv, nefc, qfrc_c, ten_J, ten_len, tendon, rowadr, nnz, colind, lsq, target, len0,
-            eqd0, lam, viol, qfrc0, vadr, dist, dist_idx, measured, J_start, len_start,
-            nefc_start, dep, cond_max):
-    """One control period of the running lanes (``run[i]``) of a holonomic plant.
-
-    With ``measure``, the step just taken (``ksteps + 1``): the plant's fault checks
-    (:func:`healthy`); with ``measured`` geometry, the partition test of ``J(q)`` at the new
-    state (the batch stepped to ``mjSTAGE_VEL``: ``ten_J`` is the new state's, the step's own is
-    ``J_start``; fault ``SINGULAR`` when ``|J_2| <= max |J| / cond_max``, as
-    :func:`afc_mj.physics.geometry.holonomic_L` for one row); then, at the env step's last
-    period (not ``apply``: the only readings the observation and ``info`` show) or a singular
-    partition, lambda and the violation of the plant's one tendon row. With ``apply``, the next
-    period's disturbance into ``qfrc_applied``. A lane that faults stops (``run[i] = False``,
-    ``fault[i] = (code, arg)``; NaN readings for the checks of :func:`healthy`). Returns the
-    number of lanes that faulted."""
-    nfail = 0
-    for i in range(run.shape[0]):
-        if not run[i]:
-            continue
-        if measure:
-            ksteps[i] += 1
-            code, arg = healthy(state[i], qpos0, nq, qvel0, nv, warn[i], warn_ids, warn0[i])
-            if code != RUNNING:
-                fault[i, 0] = code
-                fault[i, 1] = arg
-                run[i] = False
-                lam[i, 0] = np.nan
-                viol[i, 0] = np.nan
-                nfail += 1
-                continue
-            singular = False
-            if measured:
-                s = 2.0 * ten_len[i, tendon] if lsq else 1.0
-                big = 0.0
-                j2 = 0.0
-                for c in range(vadr.shape[0]):
-                    x = 0.0
-                    for p in range(rowadr, rowadr + nnz):
-                        if colind[p] == vadr[c]:
-                            x = s * ten_J[i, p]
-                    a = abs(x)
-                    if a != a:
-                        big = a
-                    elif big == big and a > big:
-                        big = a
-                    if c == dep:
-                        j2 = x
-                sigma = abs(j2)
-                singular = not math.isfinite(sigma) or sigma <= big / cond_max
-            if not apply or singular:
-                tj = J_start[i] if measured else ten_J[i]
-                tl = len_start[i] if measured else ten_len[i]
-                if (nefc_start[i] if measured else nefc[i]) != 1:
-                    fault[i, 2] += 1  # rows beside the plant's: qfrc_constraint mixes them
-                    lam[i, 0] = np.nan
-                    viol[i, 0] = np.nan
-                else:
-                    value = tl[tendon]
-                    f = tendon_force(tj, rowadr, nnz, colind, qfrc_c[i], True)
-                    lam[i, 0] = f / (2.0 * value if lsq else 1.0)
-                    viol[i, 0] = value - target if lsq else (value - len0) - eqd0
-            if measured:
-                for p in range(J_start.shape[1]):
-                    J_start[i, p] = ten_J[i, p]
-                for p in range(len_start.shape[1]):
-                    len_start[i, p] = ten_len[i, p]
-                nefc_start[i] = nefc[i]
-            if singular:
-                fault[i, 0] = SINGULAR
-                run[i] = False
-                nfail += 1
-                continue
-        if apply:
-            k = ksteps[i]
-            for c in range(vadr.shape[0]):
-                state[i, qfrc0 + vadr[c]] = dist[dist_idx[i], k, c]
-    return nfail
-
-
-@njit(nogil=True)
-def _rolling_period(measure, apply, run, ksteps, fault, state, warn, warn0, warn_ids, qpos0, nq,
-                    qvel0, nv, sensordata, sens_adr, cdof, subcom, root, chain, qd_start, lam,
-                    slip, qfrc0, vadr, dist, dist_idx):
-    """:func:`_period` of a rolling plant: the fault checks, then every pair's contact from its
-    sensor (:func:`contact_reading`: lambda, and the slip with the start-of-step velocities
-    ``qd_start``; a pair that stops touching faults, ``lost_contact`` with the last such pair,
-    as the plant); with ``apply``, the start-of-step velocities and the next period's
-    disturbance."""
-    nfail = 0
-    out = np.empty(6)
-    npairs = sens_adr.shape[0]
-    for i in range(run.shape[0]):
-        if not run[i]:
-            continue
-        if measure:
-            ksteps[i] += 1
-            code, arg = healthy(state[i], qpos0, nq, qvel0, nv, warn[i], warn_ids, warn0[i])
-            if code != RUNNING:
-                fault[i, 0] = code
-                fault[i, 1] = arg
-                run[i] = False
-                for j in range(lam.shape[1]):
-                    lam[i, j] = np.nan
-                    slip[i, j] = np.nan
-                nfail += 1
-                continue
-            lost = -1
-            for j in range(npairs):
-                if not contact_reading(sensordata[i], sens_adr[j], 1.0, cdof[i], subcom[i],
-                                       root[j], chain[j], vadr, qd_start[i], out):
-                    lost = j
-                lam[i, 2 * j] = out[0]
-                lam[i, 2 * j + 1] = out[1]
-                slip[i, 2 * j] = out[3]
-                slip[i, 2 * j + 1] = out[4]
-            if lost >= 0:
-                fault[i, 0] = LOST_CONTACT
-                fault[i, 1] = lost
-                run[i] = False
-                nfail += 1
-                continue
-        if apply:
-            k = ksteps[i]
-            for c in range(vadr.shape[0]):
-                qd_start[i, c] = state[i, qvel0 + vadr[c]]
-                state[i, qfrc0 + vadr[c]] = dist[dist_idx[i], k, c]
-    return nfail
 
 
 def _contact_constants(plant, model: mujoco.MjModel) -> dict[str, np.ndarray]:
@@ -629,7 +498,7 @@ class VectorLearningEnv(VectorEnv):
 
     def _simulate(self, g: _Group) -> None:
         """The ``frame_skip`` control periods of group ``g``'s running lanes: per period one
-        ``Batch.step`` and one kernel call (:func:`_period`)."""
+        ``Batch.step`` and one kernel call (:func:`afc_mj.envs.vector_kernels.holonomic_period`)."""
         run = self._run[g.lo:g.hi]
         if not run.any():
             return
@@ -657,7 +526,7 @@ class VectorLearningEnv(VectorEnv):
     def _kernel(self, g: _Group, measure: bool, apply: bool) -> int:
         if g.args is None:
             g.args = self._kernel_args(g)
-        return (_rolling_period if self.rolling else _period)(measure, apply, *g.args)
+        return (rolling_period if self.rolling else holonomic_period)(measure, apply, *g.args)
 
     def _kernel_args(self, g: _Group) -> tuple:
         """The kernel's arguments after ``measure, apply`` for group ``g``: views of the per-lane
