@@ -62,7 +62,7 @@ SCORE_FORMULA = ("score = rms_err(law) / rms_err(reference law), both the last-p
                  "error averaged over the cell's completed draws; lower is better, the reference "
                  "scores 1; no score when either law failed in a draw of the cell")
 MULTI_FORMULA = ("score = geometric mean of the cell's axis scores score_tracking, score_force "
-                 "(holonomic and unilateral cells), max(1, score_effort) and max(1, "
+                 "(holonomic, unilateral and mobile cells), max(1, score_effort) and max(1, "
                  "score_smoothness), each the ratio of the law's metric (rms_err, force_err, "
                  "effort, smoothness; means over the cell's draws) to the reference law's (effort "
                  "and smoothness are budgets: free up to the reference's, charged above); lower is "
