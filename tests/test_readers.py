@@ -97,3 +97,25 @@ def test_contact_readings_equal_the_plants(name):
             worst_slip = max(worst_slip, np.abs(out[3:5] - r["slip"][2 * j:2 * j + 2]).max())
             assert out[5] == r["friction_ratio"][j]
     assert worst_slip <= SLIP_ATOL
+
+
+@pytest.mark.parametrize("name", ["arm_circle", "wheel", "three_link_arm", "diff_drive",
+                                  "arm_ring", "panda_wipe", "mobile_manipulator"])
+def test_a_reset_plant_reads_as_a_fresh_one(name):
+    """After steps and a reset, a plant's readings and lambda are those of a fresh plant after
+    its reset: nothing of the last episode survives (a Gymnasium reset's info reads them)."""
+    from afc_mj.run.commands import plant_specs
+
+    spec, task, _ = plant_specs(name)
+    fresh, used = build_plant(spec), build_plant(spec)
+    fresh.reset(Task(task))
+    used.reset(Task(task))
+    for _ in range(20):
+        used.step(np.full(len(spec.actuators), 0.01), np.zeros(used.n))
+    assert used.readings()  # it measured something
+    used.reset(Task(task))
+    a, b = fresh.readings(), used.readings()
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    np.testing.assert_array_equal(fresh.multiplier, used.multiplier)

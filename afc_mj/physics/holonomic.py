@@ -305,6 +305,7 @@ class HolonomicPlant(HolonomicReadings, MjPlant):
                            if np.array_equal(self._rows, np.arange(self._rows[0],
                                                                    self._rows[-1] + 1)) else None)
         self._measured = False
+        self._cache = {}  # nothing measured yet: no reading of the last episode survives a reset
         self._fault = self._refresh_geometry(0.0)
         if self._fault is not None:
             raise SpecError(f"{self.spec.source}: plant.free: {self._fault.detail} at the initial "
