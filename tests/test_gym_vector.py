@@ -372,3 +372,19 @@ def test_a_lost_contact_terminates_as_the_single_env():
     assert info["fault"][1]["cause"] == "lost_contact"
     np.testing.assert_array_equal(info["lambda"][1], outs[1][4]["lambda"])
     assert info["constraint_violation"][1] == outs[1][4]["constraint_violation"]
+
+
+def test_the_sync_fallback_merges_a_fault_after_a_healthy_lane():
+    """The fallback's info["fault"] is an object array of None or each lane's fault dict, as
+    the batched env's: Gymnasium's own SyncVectorEnv raises AttributeError when a lane faults
+    after a lane that did not (a dict after None)."""
+    with pytest.warns(UserWarning, match="not batched"):
+        env = _make(3, duration=0.5, render_mode="rgb_array")
+    env.reset(seed=1)
+    env.envs[1].unwrapped.plant.data.qvel[0] = np.inf
+    o, r, te, tr, info = env.step(np.zeros((3, env.single_action_space.shape[0]), np.float32))
+    np.testing.assert_array_equal(te, [False, True, False])
+    assert info["fault"].dtype == object and info["_fault"].all()
+    assert info["fault"][0] is None and info["fault"][2] is None
+    assert info["fault"][1]["cause"] == "mujoco_warning" and "BADQVEL" in info["fault"][1]["detail"]
+    assert info["constraint_violation"].shape == (3,)  # the other keys merge as Gymnasium's

@@ -233,13 +233,33 @@ class _Group:
         self.errors: dict[int, str] = {}  # MuJoCo's message per lane it raised in
 
 
+class SyncLearningEnvs(SyncVectorEnv):
+    """:class:`~gymnasium.vector.SyncVectorEnv` of ``-v1`` environments whose ``info["fault"]``
+    is an object array of each lane's ``None`` or fault dict, as :class:`VectorLearningEnv`
+    gives it. Gymnasium merges a dict value key by key, which fails once a lane's ``None`` came
+    first (``AttributeError``) and scatters a dict that came first into per-key arrays."""
+
+    def _add_info(self, vector_infos: dict[str, Any], env_info: dict[str, Any],
+                  env_num: int) -> dict[str, Any]:
+        rest = {k: v for k, v in env_info.items() if k != "fault"}
+        out = super()._add_info(vector_infos, rest, env_num)
+        if "fault" in env_info:
+            faults = out.get("fault")
+            if faults is None:
+                faults = np.full(self.num_envs, None, dtype=object)
+            mask = out.get("_fault", np.zeros(self.num_envs, dtype=bool))
+            faults[env_num], mask[env_num] = env_info["fault"], True
+            out["fault"], out["_fault"] = faults, mask
+        return out
+
+
 def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = NTHREAD,
                max_episode_steps: int | None = None, **kwargs) -> VectorEnv:
     """The ``vector_entry_point`` of the ``-v1`` ids: a :class:`VectorLearningEnv` of
     ``num_envs`` lanes of :func:`~afc_mj.envs.learning.learning_env` ``(plant, **kwargs)``, or,
     for an environment the batch cannot step (:func:`why_not_batched`), a
-    :class:`~gymnasium.vector.SyncVectorEnv` of them with a one-line warning (``engine ==
-    "sync"``, ``engine_reason``). ``max_episode_steps`` truncates as Gymnasium's ``TimeLimit``."""
+    :class:`SyncLearningEnvs` of them with a one-line warning (``engine == "sync"``,
+    ``engine_reason``). ``max_episode_steps`` truncates as Gymnasium's ``TimeLimit``."""
     _check_num_envs(num_envs)
     probe = learning_env(plant, **kwargs)
     probe.reset(seed=0)
@@ -258,7 +278,7 @@ def vector_env(num_envs: int = 1, plant: str = "arm_circle", *, nthread: int = N
         env = learning_env(plant, **kwargs)
         return gym.wrappers.TimeLimit(env, max_episode_steps) if max_episode_steps else env
 
-    env = SyncVectorEnv([make for _ in range(num_envs)])
+    env = SyncLearningEnvs([make for _ in range(num_envs)])
     env.engine, env.engine_reason = "sync", reason
     return env
 
