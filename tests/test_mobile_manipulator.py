@@ -305,7 +305,10 @@ def test_cli_runs_every_law_and_refuses_the_regressor_in_one_line(tmp_path, caps
                      "0.05", "--no-plots", "--out", str(tmp_path)]) == 0
     assert sorted(p.name for p in (tmp_path / "mobile_manipulator").glob("*.npz")) == [
         "fuzzy.npz", "pd.npz", "rbf.npz", "sliding_mode.npz"]
-    capsys.readouterr()
+    # no silent slow path: every run's progress line says it took the reference loop, and why
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("[mobile_manipulator ")]
+    assert len(lines) == 4 and all("(on the reference loop: the fused loop runs" in x
+                                   for x in lines), lines
     assert cli.main(["run", "--plant", "mobile_manipulator", "--controller", "computed_torque",
                      "--duration", "0.05", "--no-plots", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()

@@ -187,6 +187,10 @@ def run_all(runs: Sequence[RunSpec], folder: Path, *, duration: float | None = N
             what = (f"{seconds:.1f} s" if status == "complete" else f"FAILED: {_fault_text(rec)}"
                     if status == "failed" else f"{seconds:.1f} s, FLAGGED: "
                     + "; ".join(f"{f['cause']} from t = {f['t']:.3f} s" for f in rec.metadata["flags"]))
+            meta = rec.metadata
+            if meta.get("engine") == "compiled" and meta.get("loop") == "reference":
+                # no silent slow path: a compiled run the fused loop did not take says why
+                what += f" (on the reference loop: {meta.get('loop_reason')})"
             report(f"[{label} {done}/{len(runs)}] {case}: {what}")
 
     work = [(r, duration, engine) for r in todo]
