@@ -77,6 +77,21 @@ def constraint_warnings(model: mujoco.MjModel, data: mujoco.MjData, rows: np.nda
     return out
 
 
+def off_manifold(data: mujoco.MjData, rows: np.ndarray) -> str | None:
+    """Why the state in ``data`` (after ``mj_forward``) is not on the constraint manifold (5)
+    of the equality rows ``rows``, or None: ``|efc_pos|`` or ``|efc_vel|`` above
+    :data:`MANIFOLD_TOL`."""
+    res = np.abs(data.efc_pos[rows]).max()
+    vel = np.abs(data.efc_vel[rows]).max()
+    if res > MANIFOLD_TOL:
+        return (f"the initial state is off the constraint: |residual| = {res:.3g} > "
+                f"{MANIFOLD_TOL:g} (fix the keyframe, or set plant.constraint.project_initial = "
+                "true to solve the dependent coordinates)")
+    if vel > MANIFOLD_TOL:
+        return f"the initial velocity violates the constraint: |J qd| = {vel:.3g} > {MANIFOLD_TOL:g}"
+    return None
+
+
 class HolonomicReadings:
     """What every plant with a holonomic constraint hands out from its cache: the readings,
     ``J``, ``L`` and the observation's geometry (measured, or frozen at reset when nominal).
@@ -279,16 +294,9 @@ class HolonomicPlant(HolonomicReadings, MjPlant):
             self._project(self.spec.source, "plant.keyframe")
         mujoco.mj_forward(self.model, self.data)
         self._find_rows()
-        res = np.abs(self.data.efc_pos[self._rows]).max()
-        vel = np.abs(self.data.efc_vel[self._rows]).max()
-        if res > MANIFOLD_TOL:
-            raise self._fail("plant.keyframe", f"the initial state is off the constraint: "
-                             f"|residual| = {res:.3g} > {MANIFOLD_TOL:g} (fix the keyframe, or set "
-                             "plant.constraint.project_initial = true to solve the dependent "
-                             "coordinates)")
-        if vel > MANIFOLD_TOL:
-            raise self._fail("plant.keyframe", f"the initial velocity violates the constraint: "
-                             f"|J qd| = {vel:.3g} > {MANIFOLD_TOL:g}")
+        problem = off_manifold(self.data, self._rows)
+        if problem is not None:
+            raise self._fail("plant.keyframe", problem)
         fault = self._refresh_geometry(0.0)
         if fault is not None:
             raise self._fail("plant.free", f"{fault.detail} at the keyframe")

@@ -40,14 +40,13 @@ from ..specs.errors import SpecError
 from ..specs.plant import PlantSpec
 from ..tasks import Task
 from .geometry import GeometryError, efc_jacobian, holonomic_L, project_rows
-from .holonomic import PARTITION_COND_MAX, constraint_warnings
+from .holonomic import PARTITION_COND_MAX, constraint_warnings, off_manifold
 from .mjcf import compile_plant, plant_edits
 from .mjplant import PlantWarning, element_id
 from .rolling import NonholonomicPlant
 
-MANIFOLD_TOL = 1e-6  # max |residual| (m) and |J qd| (m/s) of the initial state, as holonomic
 NEWTON_TOL = 1e-10  # m: the projection's residual (a plane's far-sphere row is 1e4 m long,
-# so its length carries 2e-12 m of precision; 1e-10 m is well below MANIFOLD_TOL)
+# so its length carries 2e-12 m of precision; 1e-10 m is well below holonomic.MANIFOLD_TOL)
 _SUPPORTED = (int(mujoco.mjtEq.mjEQ_CONNECT), int(mujoco.mjtEq.mjEQ_WELD),
               int(mujoco.mjtEq.mjEQ_JOINT), int(mujoco.mjtEq.mjEQ_TENDON))
 
@@ -232,16 +231,9 @@ class MobilePlant(NonholonomicPlant):
         if self.spec.holonomic.project_initial:
             self.project(self.spec.source, "plant.keyframe")
         mujoco.mj_forward(self.model, self.data)
-        rows = equality_rows(self.data, self.eq_ids)
-        res = np.abs(self.data.efc_pos[rows]).max()
-        vel = np.abs(self.data.efc_vel[rows]).max()
-        if res > MANIFOLD_TOL:
-            raise self._fail("plant.keyframe", f"the initial state is off the constraint: "
-                             f"|residual| = {res:.3g} > {MANIFOLD_TOL:g} (fix the keyframe, or set "
-                             "plant.constraint.project_initial = true)")
-        if vel > MANIFOLD_TOL:
-            raise self._fail("plant.keyframe", f"the initial velocity violates the constraint: "
-                             f"|J qd| = {vel:.3g} > {MANIFOLD_TOL:g}")
+        problem = off_manifold(self.data, equality_rows(self.data, self.eq_ids))
+        if problem is not None:
+            raise self._fail("plant.keyframe", problem)
         fault = self._refresh_geometry(0.0)
         if fault is not None:
             raise self._fail("plant.free", f"{fault.detail} at the keyframe")
